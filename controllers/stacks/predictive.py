@@ -13,13 +13,21 @@ Every MCPU tick (``period_s``, 20 Hz like the thesis):
   4. prediction: a polynomial fit (order ``fit_order``) of w_ch over the last ``history_s``, integrated from the
      chassis attitude now, R_ch(t) = R_ch(t_i) exp([∫ w dt]x) (small-angle composition over < 0.1 s);
   5. the joint angles that point the desired optical axis from the predicted chassis when the *next* command
-     arrives (t_i + T + latency; pan from atan2 of the axis in the chassis frame, tilt inside the stops), and the
-     velocity target that makes the modelled ramp land there (controllers/models/ramp_inversion.py, the same
-     stability-bounded inversion as the oracle's, twin/oracle.py).
+     arrives (t_i + T + latency), and the velocity target that makes the modelled ramp land there
+     (controllers/models/ramp_inversion.py, the same stability-bounded inversion as the oracle's, twin/oracle.py):
+     pan first, toward pan* = atan2 of the axis in the chassis through a trajectory limited to a fraction of the
+     pan chip's AMAX (``pan_accel_fraction``); then tilt for the pan the chip will *be at* (the tilt on the
+     reachable arc closest to the axis, controllers/pointing/axis.py tilt_for_pan), inside the stops by
+     ``tilt_margin_rad``.
+The keyhole (looking down, the axis near the pan axis, where pan* is undefined and turns arbitrarily fast): inside
+a cone of ``keyhole_half_angle_rad`` about the pan axis (left again beyond it + ``keyhole_hysteresis_rad``) pan
+holds and tilt carries the axis. Because tilt = -90 deg is reachable at every pan, the error is then at most the
+axis' angle from the pan axis, which is also the error of a camera held at tilt -90 deg: never worse than holding
+still there (the shaker pointed at -90 deg, seed 0, 20 s: 3.59 deg against 4.98 held, the thesis stack 5.33).
 Until the estimator has calibrated (the still start) it holds the camera still, like the thesis' stack.
-Not yet: an MCU part (a 100 Hz inversion was tried: the soft falling bows allow only tiny rate steps per 10 ms and
-it limit-cycled), positioning mode, and a keyhole strategy near tilt -90 deg (pan from atan2 can turn fast there;
-controllers/pointing/axis.py has one).
+Not done: an MCU part (a 100 Hz inversion was tried: the soft falling bows allow only tiny rate steps per 10 ms and
+it limit-cycled) and positioning mode (velocity mode inverted at 20 Hz already reaches the oracle's figures on the
+boat and the shaker: README, bench/bench_stabilizers.py).
 """
 from __future__ import annotations
 
@@ -36,6 +44,7 @@ from controllers.core.units import DEG
 from controllers.core.validation import bad
 from controllers.estimation.attitude import AttitudeEstimator, EstimatorSettings
 from controllers.estimation.quaternion import QuaternionAttitude, QuaternionSettings
+from controllers.pointing.axis import tilt_for_pan
 from controllers.pointing.reference import PanUnwrapper
 from controllers.models.ramp_inversion import RampModel, invert_interval, max_rate_step
 from controllers.registry import ControllerContext, UnknownControllerError, register
@@ -52,7 +61,18 @@ class PredictiveSettings:
         jerk is left). imu_delay_s: the gyro's DLPF group delay at CFG 3 (4.8 ms, MPU-6050 register 26 table,
         docs/sources.md sec. 2). offset_tau_s: time constant of the MCU's encoder-offset filter [s] (assumption:
         1 s: slow against the quantization, fast against belt creep and lost steps). tilt_margin_rad: the
-        trajectory stays this far inside the tilt stops (1 deg; clamping at the +20 deg stop loses steps).
+        trajectory stays this far inside the tilt stops (0.5 deg; clamping at the +20 deg stop loses steps; on the
+        shaker pointed at +20 deg, seed 0, 20 s: LOS 3.17 / 2.83 / 2.77 deg at a margin of 1 / 0.5 / 0.25 deg, no
+        lost steps; the thesis stack 3.08 deg, 68 lost).
+        keyhole_half_angle_rad, keyhole_hysteresis_rad: the cone about the pan axis where pan holds instead of
+        following atan2 (assumption: 2 deg and 0.5 deg, as controllers/pointing/axis.py AxisPointingSettings).
+        pan_accel_fraction: the pan goal is a trajectory that tracks pan* with at most this fraction of the pan
+        drive's min(AMAX, DMAX) (0 = off: pan* itself). Near the pan axis (looking down) pan* swings faster than the
+        chip can follow and an unreachable goal makes the inversion overshoot (boat-look-down seed 1: LOS 3.6 deg
+        with pan*, 1.08 with the trajectory; the oracle 1.16). 0.75 chosen on seeds 5-7 (30 s) from 0.2/0.4/0.75 x
+        AMAX 20 rad/s^2: look-down LOS 0.95/0.85/0.86 deg, nadir 2.15/1.24/1.15 deg; boat-abeam and shakespear
+        unchanged. pan_rate_limit_rad_s: its rate limit (200 deg/s: 80 % of the MPU-6050's +-250 deg/s range,
+        as controllers/pointing/axis.py PAN_RATE_LIMIT_RAD_S; the drive's VMAX if lower).
     """
 
     mcu_period_s: float = 0.01
@@ -61,7 +81,11 @@ class PredictiveSettings:
     fit_order: int = 2
     imu_delay_s: float = 0.0048
     offset_tau_s: float = 1.0
-    tilt_margin_rad: float = 1.0 * DEG
+    tilt_margin_rad: float = 0.5 * DEG
+    keyhole_half_angle_rad: float = 2.0 * DEG
+    keyhole_hysteresis_rad: float = 0.5 * DEG
+    pan_accel_fraction: float = 0.75
+    pan_rate_limit_rad_s: float = 200.0 * DEG
 
     def __post_init__(self) -> None:
         c = "PredictiveSettings"
@@ -73,7 +97,12 @@ class PredictiveSettings:
             raise bad(c, "estimator", self.estimator, "'quaternion' or 'thesis'")
         if not (isinstance(self.fit_order, int) and 0 <= self.fit_order <= 3):
             raise bad(c, "fit_order", self.fit_order, "an integer in [0, 3]")
-        for name in ("imu_delay_s", "tilt_margin_rad"):
+        if not (isinstance(self.pan_accel_fraction, (int, float)) and 0 <= self.pan_accel_fraction <= 1):
+            raise bad(c, "pan_accel_fraction", self.pan_accel_fraction, "a number in [0, 1]")
+        if not (isinstance(self.pan_rate_limit_rad_s, (int, float)) and math.isfinite(self.pan_rate_limit_rad_s)
+                and self.pan_rate_limit_rad_s > 0):
+            raise bad(c, "pan_rate_limit_rad_s", self.pan_rate_limit_rad_s, "a finite number > 0 [rad/s]")
+        for name in ("imu_delay_s", "tilt_margin_rad", "keyhole_half_angle_rad", "keyhole_hysteresis_rad"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v < 0.1):
                 raise bad(c, name, v, "a number in [0, 0.1)")
@@ -153,7 +182,7 @@ class PredictiveStack:
     mcu = None
     signals = ("est_roll_rad", "est_pitch_rad", "est_yaw_rad", "pan_ref_rad", "tilt_ref_rad", "calibrating",
                "chassis_rate_x_rad_s", "chassis_rate_y_rad_s", "chassis_rate_z_rad_s", "tilt_ref_clamped",
-               "pan_offset_rad", "tilt_offset_rad")
+               "pan_offset_rad", "tilt_offset_rad", "in_keyhole")
 
     def __init__(self, config: PredictiveStackConfig):
         self.config = config
@@ -177,6 +206,9 @@ class PredictiveStack:
         self.q0: dict[str, float] | None = None
         self.offset = {"pan": 0.0, "tilt": 0.0}
         self._pan = PanUnwrapper()
+        self.in_keyhole = False
+        self._pan_hold: float | None = None          # the pan held while the axis is in the keyhole
+        self._pan_traj: tuple[float, float] | None = None
         R = R_body_from_ned(c.desired_roll_rad, c.desired_pitch_rad, c.desired_yaw_rad).T
         self.axis_des_ned = R[:, 0]
 
@@ -207,6 +239,29 @@ class PredictiveStack:
         m.advance_until(t)
         return m.x
 
+    def _pan_trajectory(self, goal: float, goal_rate: float, x0: float, v0: float) -> tuple[float, float]:
+        """One tick of a rate- and acceleration-limited pan trajectory that tracks pan* (position and rate at t_b):
+        near the pan axis pan* turns faster than the drive can, and a goal the ramp cannot reach makes the
+        inversion overshoot; tilt carries the axis for the pan this trajectory is at (tilt_for_pan)."""
+        c, p = self.config, self.config.predictive
+        lim = c.drive_limits["pan"]
+        dt = c.period_s
+        a = p.pan_accel_fraction * min(lim.amax_rad_s2, lim.dmax_rad_s2)
+        vmax = min(p.pan_rate_limit_rad_s, lim.vmax_rad_s)
+        if self._pan_traj is None:
+            self._pan_traj = (x0, v0)
+        x, v = self._pan_traj
+        x_next = x + v * dt
+        e = goal - x_next
+        ae = abs(e)
+        v_brake = a * dt * (math.sqrt(0.25 + 2.0 * ae / (a * dt * dt)) - 0.5)
+        v_des = goal_rate + math.copysign(min(ae / dt, v_brake), e)
+        v_new = min(max(v_des, v - a * dt), v + a * dt)
+        v_new = min(max(v_new, -vmax), vmax)
+        x_new = x + 0.5 * (v + v_new) * dt
+        self._pan_traj = (x_new, v_new)
+        return x_new, v_new
+
     def step(self, imu: ImuChunk, encoders: EncoderReading, t_s: float) -> Command:
         c, p = self.config, self.config.predictive
         est = self.estimator
@@ -235,7 +290,7 @@ class PredictiveStack:
                 "chassis_rate_x_rad_s": math.nan, "chassis_rate_y_rad_s": math.nan,
                 "chassis_rate_z_rad_s": math.nan, "tilt_ref_clamped": 0.0, "pan_offset_rad": self.offset["pan"],
                 "tilt_offset_rad": self.offset["tilt"], "est_roll_rad": roll, "est_pitch_rad": pitch,
-                "est_yaw_rad": yaw}
+                "est_yaw_rad": yaw, "in_keyhole": float(self.in_keyhole)}
         g = np.asarray(imu.gyro_rad_s, dtype=float)
         ok = np.all(np.isfinite(g), axis=1) if len(imu) else np.zeros(0, bool)
         if calibrating or not ok.any():
@@ -271,32 +326,61 @@ class PredictiveStack:
             dt = t - t_g
             return sum(coef[j] * dt ** (j + 1) / (j + 1) for j in range(order + 1))
 
-        def joints(t: float) -> tuple[float, float, bool]:
-            R_ch = R_ch0 @ _exp(integral(t) - integral(t_s))
-            d = R_ch.T @ self.axis_des_ned
-            pan = math.atan2(d[1], d[0])
-            pan += 2 * math.pi * round((q["pan"] - pan) / (2 * math.pi))
-            tilt = math.atan2(-d[2], math.hypot(d[0], d[1]))
-            lo, hi = c.tilt_min_rad + p.tilt_margin_rad, c.tilt_max_rad - p.tilt_margin_rad
-            return pan, min(max(tilt, lo), hi), not lo <= tilt <= hi
-        # 4. the goal when the next command arrives, and the rate then; 5. the ramp inversion from the chips'
-        # state when this command arrives (their pending targets applied)
+        def axis_c(t: float) -> np.ndarray:
+            """The desired optical axis in the predicted chassis frame at t."""
+            return (R_ch0 @ _exp(integral(t) - integral(t_s))).T @ self.axis_des_ned
+
+        lo, hi = c.tilt_min_rad + p.tilt_margin_rad, c.tilt_max_rad - p.tilt_margin_rad
+        # 4. the goal when the next command arrives (t_b), and the rate then. Pan first: pan* = atan2 of the axis in
+        # the chassis, except in the keyhole (the axis within keyhole_half_angle of the pan axis, left again beyond
+        # it + hysteresis: controllers/pointing/axis.py), where pan* turns arbitrarily fast and pan holds instead.
         t_a, t_b, dt = t_s + c.latency_s, t_s + c.period_s + c.latency_s, 1e-3
-        pb, tb, clamped = joints(t_b)
-        p1, t1, _ = joints(t_b + dt)
-        p0, t0, _ = joints(t_b - dt)
-        goal = {"pan": pb, "tilt": tb}
-        rate = {"pan": (p1 - p0) / (2 * dt), "tilt": (t1 - t0) / (2 * dt)}
-        diag.update(pan_ref_rad=pb, tilt_ref_rad=tb, tilt_ref_clamped=float(clamped))
-        out = {}
+        d_b = axis_c(t_b)
+        beta_pole = math.atan2(math.hypot(d_b[0], d_b[1]), abs(d_b[2]))
+        edge = p.keyhole_half_angle_rad + (p.keyhole_hysteresis_rad if self.in_keyhole else 0.0)
+        self.in_keyhole = beta_pole < edge
+        if self.in_keyhole:
+            if self._pan_hold is None:
+                self._pan_hold = q["pan"] + qd["pan"] * (t_b - t_s)
+            pan_goal, pan_rate = self._pan_hold, 0.0
+            self._pan_traj = None
+        else:
+            self._pan_hold = None
+            pans = []
+            for tt in (t_b - dt, t_b, t_b + dt):
+                d = axis_c(tt)
+                pw = math.atan2(d[1], d[0])
+                pans.append(pw + 2 * math.pi * round((q["pan"] - pw) / (2 * math.pi)))
+            pan_goal, pan_rate = pans[1], (pans[2] - pans[0]) / (2 * dt)
+            if p.pan_accel_fraction > 0:
+                pan_goal, pan_rate = self._pan_trajectory(pan_goal, pan_rate, q["pan"] + qd["pan"] * (t_b - t_s),
+                                                          qd["pan"])
+        # 5. the ramp inversion from the chips' state when this command arrives (their pending targets applied);
+        # then tilt carries the axis for the pan the chip will *be at* (the tilt on the reachable arc closest to the
+        # axis: axis.tilt_for_pan), so a pan that lags (or holds in the keyhole) costs at most the axis' angle from
+        # the pan axis, never more than a camera held at tilt -90 deg
+        ms = {}
         for a in ("pan", "tilt"):
             m = RampModel.from_model(self.models[a])
             for t_arr, vp, vt in self.pending:
                 m.advance_until(t_arr)
                 m.set_target(vp if a == "pan" else vt)
             m.advance_until(t_a)
-            x_goal = goal[a] - self.q0[a] - self.offset[a]
-            out[a], _ = invert_interval(m, x_goal, rate[a], c.period_s, self.dv_max[a])
+            ms[a] = m
+        out = {}
+        out["pan"], _ = invert_interval(ms["pan"], pan_goal - self.q0["pan"] - self.offset["pan"], pan_rate,
+                                        c.period_s, self.dv_max["pan"])
+        x_b, v_b = ms["pan"].state_after(out["pan"], c.period_s)
+        pan_b = x_b + self.q0["pan"] + self.offset["pan"]
+        tb = tilt_for_pan(d_b, pan_b, lo, hi)
+        t_p = tilt_for_pan(axis_c(t_b + dt), pan_b + v_b * dt, lo, hi)
+        t_m = tilt_for_pan(axis_c(t_b - dt), pan_b - v_b * dt, lo, hi)
+        tilt_star = math.atan2(-d_b[2], math.hypot(d_b[0], d_b[1]))
+        clamped = not lo <= tilt_star <= hi
+        diag.update(pan_ref_rad=pan_goal, tilt_ref_rad=tb, tilt_ref_clamped=float(clamped),
+                    in_keyhole=float(self.in_keyhole))
+        out["tilt"], _ = invert_interval(ms["tilt"], tb - self.q0["tilt"] - self.offset["tilt"],
+                                         (t_p - t_m) / (2 * dt), c.period_s, self.dv_max["tilt"])
         self._command(t_s, out["pan"], out["tilt"])
         return Command(out["pan"], out["tilt"], diag)
 
