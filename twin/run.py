@@ -106,20 +106,47 @@ def _truth_desired_fn(s: Scenario, twin: Twin) -> Callable[[float], tuple[float,
     return lambda t: (r, p, y + yaw0)
 
 
-def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *, duration_s: float | None = None,
-        seed: int | None = None, overrides: dict[str, Any] | None = None, baseline: bool = True,
-        progress: Callable[[int, int], None] | None = None, camera_fps: float = 0.0) -> RunResult:
-    """Run a scenario; ``camera_fps`` > 0 also renders the camera's view for the recording (slower)."""
+def resolve_scenario(scenario: Scenario | str | Path, *, duration_s: float | None = None, seed: int | None = None,
+                     overrides: dict[str, Any] | None = None) -> Scenario:
+    """The scenario (a built-in name, a .toml path or a Scenario) with the run's duration, seed and overrides."""
     s = scenario if isinstance(scenario, Scenario) else load(scenario)
     s = replace(s, duration_s=duration_s if duration_s is not None else s.duration_s,
                 seed=seed if seed is not None else s.seed, overrides={**s.overrides, **(overrides or {})})
     if not (math.isfinite(s.duration_s) and s.duration_s > 0):
         raise OverrideError(f"duration_s = {s.duration_s!r} is not allowed; expected a finite number > 0")
+    return s
+
+
+@dataclass(frozen=True)
+class TwinSetup:
+    """What :func:`run` builds from a scenario before it runs it (also what the Gymnasium env wraps, twin/gym)."""
+
+    scenario: Scenario
+    config: TwinConfig
+    base: Any
+    twin: Twin
+    desired_fn: Callable[[float], tuple[float, float, float]]
+    controller_overrides: dict[str, Any]
+
+
+def setup_twin(s: Scenario) -> TwinSetup:
+    """The twin of scenario s at its power-on state for s.seed, its base trajectory and the desired attitude of the
+    LOS truth; the ``controller.*`` overrides are returned for the controller."""
     twin_o, ctrl_o = _split_overrides(s.overrides)
     cfg = twin_config(s, twin_o)
     base = s.make_base()
     twin = Twin(cfg, base, seed=s.seed)
     desired = _truth_desired_fn(s, twin)
+    return TwinSetup(s, cfg, base, twin, desired, ctrl_o)
+
+
+def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *, duration_s: float | None = None,
+        seed: int | None = None, overrides: dict[str, Any] | None = None, baseline: bool = True,
+        progress: Callable[[int, int], None] | None = None, camera_fps: float = 0.0) -> RunResult:
+    """Run a scenario; ``camera_fps`` > 0 also renders the camera's view for the recording (slower)."""
+    s = resolve_scenario(scenario, duration_s=duration_s, seed=seed, overrides=overrides)
+    ts = setup_twin(s)
+    cfg, base, twin, desired, ctrl_o = ts.config, ts.base, ts.twin, ts.desired_fn, ts.controller_overrides
     name = controller if isinstance(controller, str) else (getattr(controller, "name", type(controller).__name__)
                                                            if controller is not None else s.controller)
     if controller is None or isinstance(controller, str):
