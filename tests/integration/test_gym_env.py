@@ -186,30 +186,41 @@ def test_thesis_policy_through_the_env_is_twin_run():
     """The env is the twin's tick, not a second loop: the thesis stack fed from the observations moves the
     encoders bit for bit as run(..., controller="thesis"), and the truth in info gives run's LOS metrics."""
     D, seed = 11.0, 2                     # boat: 8 s still start + fade-in, then the 2 s transient
-    env = StabilizeEnv("boat", duration_s=D)
+    wts = {"los_per_rad": 1.0, "roll_per_rad": 0.5, "image_motion_per_rad": 2.0, "command_per_rad_s": 0.01}
+    env = StabilizeEnv("boat", duration_s=D, reward=wts)
     env.reset(seed=5)
     for _ in range(3):
         env.step(env.action_space.sample())
     obs, _ = env.reset(seed=seed)
     ctrl = env.make_controller("thesis")
-    enc, los, t, hv, done = [], [], [], [], False
+    enc, los, roll, t, hv, done = [], [], [], [], [], False
     while not done:
         enc.append(obs["encoders_rad"])
-        obs, _, term, trunc, info = env.step(action_from_command(ctrl.step(*inputs_from_observation(obs))))
+        action = action_from_command(ctrl.step(*inputs_from_observation(obs)))
+        obs, r, term, trunc, info = env.step(action)
         done = term or trunc
+        tr_ = info["truth"]
+        assert info["roll_error_rad"] == pytest.approx(np.abs(tr_["roll_error_rad"]).mean(), rel=1e-12, abs=1e-15)
+        assert info["command_rad_s"] == pytest.approx(math.hypot(*action), rel=1e-12, abs=1e-15)
+        assert r == pytest.approx(-sum(wts[k] * info[n] for k, n in (
+            ("los_per_rad", "los_error_rad"), ("roll_per_rad", "roll_error_rad"),
+            ("image_motion_per_rad", "image_motion_rad"), ("command_per_rad_s", "command_rad_s"))), rel=1e-12)
         los.append(info["truth"]["los_error_rad"])
+        roll.append(info["truth"]["roll_error_rad"])
         t.append(info["truth"]["t_s"])
         hv.append(info["truth"]["pointing_error_hv_rad"])
     assert not term
     res = tr.run("boat", controller="thesis", duration_s=D, seed=seed, baseline=False)
     ticks = res.ticks
     assert np.array_equal(np.array(enc), np.stack([ticks["pan_encoder_rad"], ticks["tilt_encoder_rad"]], axis=1))
-    t, los, hv = np.concatenate(t), np.concatenate(los), np.concatenate(hv)
+    t, los, roll, hv = np.concatenate(t), np.concatenate(los), np.concatenate(roll), np.concatenate(hv)
     assert np.array_equal(t, res.fine["t_s"])
     w = t >= t[0] + res.metrics["transient_s"]
     assert w.sum() > 100
     assert math.degrees(math.sqrt(np.mean(los[w] ** 2))) == pytest.approx(res.metrics["los_error_deg"]["rms"],
                                                                           rel=1e-12)
+    assert math.degrees(math.sqrt(np.mean(roll[w] ** 2))) == pytest.approx(res.metrics["roll_error_deg"]["rms"],
+                                                                           rel=1e-12)
     jit, _ = jitter_rad(hv[w])
     assert math.degrees(math.sqrt(np.mean(jit ** 2))) == pytest.approx(res.metrics["los_jitter_deg"]["rms"],
                                                                        rel=1e-12)
