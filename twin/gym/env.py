@@ -68,7 +68,6 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 from gymnasium import spaces
-from scipy.spatial.transform import Rotation
 
 from controllers.core.interface import Command, EncoderReading, ImuChunk
 from controllers.core.validation import bad
@@ -77,7 +76,6 @@ from twin.drives.stepper import ramp_limits
 from twin.evaluation.metrics import (angle_between_rad, los_error_rad, optical_axis_from_quat,
                                      pointing_error_image_plane_rad, roll_error_rad)
 from twin.loop.twin import SimulationUnstableError
-from twin.plant import frames
 from twin.plant.model import GIMBAL_PREFIX
 from twin.sensors.imu_params import COUNTS_MAX, COUNTS_MIN
 
@@ -290,16 +288,15 @@ class StabilizeEnv(gym.Env):
         return obs, k - keep
 
     def _truth_terms(self, action: np.ndarray) -> tuple[dict[str, float], dict[str, np.ndarray]]:
-        """The tick's reward terms from the truth samples the kernel took during it (TruthPart), converted to NED
-        as the recorder converts the run's ``fine`` table (twin/loop/recorder.py)."""
+        """The tick's reward terms from the truth samples the kernel took during it (TruthPart), in NED like the
+        run's ``fine`` table (twin/loop/recorder.py), by closed forms instead of scipy (a third of a tick's cost)."""
         tp = self.twin.truth
         j, cam = tp.j, list(tp.FINE_BODIES).index("tilt")
         t = tp.t[:j].copy()
-        q_world = tp.quat[:j, cam]
-        R_cam = frames.R_ned_from_frd(Rotation.from_quat(frames.quat_xyzw_from_wxyz(q_world)).as_matrix())
-        q_cam = frames.quat_wxyz_from_R(R_cam)
-        e = np.array([self.desired_fn(float(x)) for x in t], dtype=float).reshape(-1, 3)
-        q_des = frames.quat_wxyz_from_R(frames.R_ned_from_frd_from_euler(e))
+        # frames.R_ned_from_frd is D R D with D = diag(1, -1, -1), the half turn about x: on the quaternion,
+        # q_x q q_x* = (w, x, -y, -z).
+        q_cam = tp.quat[:j, cam] * np.array([1.0, 1.0, -1.0, -1.0])
+        q_des = _quat_wxyz_from_euler(np.array([self.desired_fn(float(x)) for x in t], dtype=float).reshape(-1, 3))
         los, roll = los_error_rad(q_cam, q_des), roll_error_rad(q_cam, q_des)
         axes = optical_axis_from_quat(q_cam)
         path = axes if self._prev_axis is None else np.vstack((self._prev_axis, axes))
@@ -310,3 +307,13 @@ class StabilizeEnv(gym.Env):
         truth = {"t_s": t, "los_error_rad": los, "roll_error_rad": roll,
                  "pointing_error_hv_rad": pointing_error_image_plane_rad(q_cam, q_des)}
         return terms, truth
+
+
+def _quat_wxyz_from_euler(e: np.ndarray) -> np.ndarray:
+    """(N, 4) wxyz of aerospace ZYX (roll, pitch, yaw) rows, q = q_z(yaw) q_y(pitch) q_x(roll) (eq. 4.4-4.5), the
+    rotation frames.R_ned_from_frd_from_euler builds."""
+    h = 0.5 * e
+    cr, cp, cy = np.cos(h).T
+    sr, sp, sy = np.sin(h).T
+    return np.stack((cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+                     cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy), axis=1)
