@@ -180,6 +180,8 @@ def test_bad_arguments_are_named():
         StabilizeEnv("boat", duration_s=1.0, reward={"los_per_rad": -1.0})
     with pytest.raises(ValueError, match="duration_s"):
         StabilizeEnv("boat", duration_s=float("nan"))
+    with pytest.raises(ParameterError, match="model.drive.tilt.mode = 'position'.*'velocity'"):
+        StabilizeEnv("boat", duration_s=1.0, overrides={"model.drive.tilt.mode": "position"})
 
 
 def test_thesis_policy_through_the_env_is_twin_run():
