@@ -226,3 +226,19 @@ def test_thesis_policy_through_the_env_is_twin_run():
     jit, _ = jitter_rad(hv[w])
     assert math.degrees(math.sqrt(np.mean(jit ** 2))) == pytest.approx(res.metrics["los_jitter_deg"]["rms"],
                                                                        rel=1e-12)
+
+
+def test_docs_example_runs_and_gives_the_stated_figures(capsys):
+    """docs/gym.md's example (random, thesis and hold policies for 10 s of the boat) as written."""
+    import re
+    from pathlib import Path
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "gym.md").read_text()
+    block = next(b for b in re.findall(r"```python\n(.*?)```", doc, re.S) if "make_controller" in b)
+    exec(compile(block, "docs/gym.md", "exec"), {})
+    out = capsys.readouterr().out
+    stated = re.search(r"Output \(seed 1\):\n\n```\n(.*?)```", doc, re.S).group(1)
+    got = dict(re.findall(r"(\w[\w ]*?): +LOS error ([\d.]+) deg rms", out))
+    want = dict(re.findall(r"(\w[\w ]*?): +LOS error ([\d.]+) deg rms", stated))
+    assert got.keys() == want.keys() == {"random policy", "thesis policy", "hold still"}
+    for k in want:
+        assert float(got[k]) == pytest.approx(float(want[k]), abs=0.011), k
