@@ -242,3 +242,19 @@ def test_docs_example_runs_and_gives_the_stated_figures(capsys):
     assert got.keys() == want.keys() == {"random policy", "thesis policy", "hold still"}
     for k in want:
         assert float(got[k]) == pytest.approx(float(want[k]), abs=0.011), k
+
+
+def test_truth_conversions_match_the_recorders_scipy_chain():
+    """The env's closed forms against the recorder's scipy path (twin/plant/frames.py): desired attitude from
+    ZYX Euler angles, and the half turn about x that takes MuJoCo's world quaternion to NED/FRD."""
+    from scipy.spatial.transform import Rotation
+    from twin.gym.env import _quat_wxyz_from_euler
+    from twin.plant import frames
+    rng = np.random.default_rng(0)
+    e = rng.uniform(-3.0, 3.0, (64, 3)) * np.array([1.0, 0.5, 1.0])
+    R = Rotation.from_quat(_quat_wxyz_from_euler(e), scalar_first=True).as_matrix()
+    assert np.abs(R - frames.R_ned_from_frd_from_euler(e)).max() < 1e-14
+    q_world = Rotation.random(64, random_state=1).as_quat(scalar_first=True)
+    R_ned = frames.R_ned_from_frd(Rotation.from_quat(q_world, scalar_first=True).as_matrix())
+    R_env = Rotation.from_quat(q_world * np.array([1.0, 1.0, -1.0, -1.0]), scalar_first=True).as_matrix()
+    assert np.abs(R_env - R_ned).max() < 1e-14
