@@ -27,6 +27,7 @@ mutants: $(BIN)/.installed   # curated mutation check (slow, not in `make test`)
 bench: $(BIN)/.installed
 	$(BIN)/python bench/bench_realtime.py
 	$(BIN)/python bench/bench_controllers.py
+	$(BIN)/python bench/bench_gym.py
 
 bench-stabilizers: $(BIN)/.installed   # every controller x the stabilization scenarios, seeds 0-4 (~8 min on 2 cores)
 	$(BIN)/python bench/bench_stabilizers.py
