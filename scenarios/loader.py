@@ -31,6 +31,10 @@ A scenario is declared in one file; the built-in ones sit beside this module, an
     kind = "sine"
     axis = "tilt"
 
+    [eis]                          # optional: the MCPU's electronic image stabilization (controllers/eis/eis.py)
+    enabled = true                 # the CLI's --eis turns it on for any scenario
+    margin_fraction = 0.1          # crop margin per side; also fps, exposure_s, gyro_latency_s, centering_tau_s ...
+
     [overrides]                    # any parameter by its SI field path (controllers/core/overrides.py)
     "model.gimbal.camera_com_offset_m" = [0.01, 0.0, 0.0]
     "controller.estimator.kind" = "complementary"
@@ -56,7 +60,7 @@ from controllers.core.validation import ParameterError
 
 SCENARIO_DIR = Path(__file__).resolve().parent
 _TOP = {"description", "duration_s", "seed", "controller", "base", "mount", "desired", "initial", "experiment",
-        "overrides"}
+        "overrides", "eis"}
 
 
 class ScenarioError(ParameterError):
@@ -78,6 +82,8 @@ class Scenario:
     experiment: Experiment | None = None
     overrides: dict[str, Any] = field(default_factory=dict)
     source: str = ""
+    #: the [eis] table (controllers/eis/eis.py EisSettings fields + ``enabled``), None without one
+    eis: dict[str, Any] | None = None
 
     def make_base(self, seed: int | None = None):
         """The base trajectory, its random sources drawn under ``seed`` (default: the scenario's seed; a ``seed``
@@ -152,11 +158,32 @@ def parse(data: dict[str, Any], name: str, source: str = "") -> Scenario:
     if not isinstance(overrides, dict):
         raise ScenarioError(f"{name}: [overrides] must be a table of \"dotted.key\" = value")
     from controllers.core.overrides import flatten
+    eis = _eis_table(name, data["eis"]) if "eis" in data else None
     controller = data.get("controller", "pid-joint" if exp is not None else "thesis")
     return Scenario(name=name, description=str(data.get("description", "")), duration_s=duration, seed=seed,
                     controller=str(controller), base=base, lever_arm_frd_m=tuple(_num("lever", x) for x in lever),
                     desired_euler_rad=des, initial_pan_rad=pan0, initial_tilt_rad=tilt0, experiment=exp,
-                    overrides=flatten(overrides), source=source)
+                    overrides=flatten(overrides), source=source, eis=eis)
+
+
+#: the [eis] keys: ``enabled`` and the EisSettings fields a scenario may set (the target is [desired])
+EIS_KEYS = {"enabled", "fps", "frame_offset_s", "margin_fraction", "exposure_s", "gyro_latency_s", "gyro_delay_s",
+            "extrapolate", "rotate_crop", "centering_tau_s"}
+
+
+def _eis_table(name: str, table: Any) -> dict[str, Any]:
+    """The [eis] table, checked now (unknown keys, and the values through EisSettings' own validation)."""
+    if not isinstance(table, dict):
+        raise ScenarioError(f"{name}: [eis] must be a table, e.g. enabled = true, margin_fraction = 0.1")
+    _check_keys(f"{name}: [eis]", table, EIS_KEYS)
+    if not isinstance(table.get("enabled", True), bool):
+        raise ScenarioError(f"{name}: [eis] enabled = {table['enabled']!r} is not allowed; expected true or false")
+    from controllers.eis import EisSettings
+    try:
+        EisSettings(**{k: v for k, v in table.items() if k != "enabled"})
+    except (ValueError, TypeError) as e:
+        raise ScenarioError(f"{name}: [eis] {e}") from None
+    return dict(table)
 
 
 def builtin_names() -> list[str]:

@@ -48,6 +48,8 @@ class RunResult:
     diagnostics: dict[str, np.ndarray]
     meta: dict[str, Any] = field(default_factory=dict)
     camera_frames: tuple[np.ndarray, np.ndarray] | None = None
+    #: the EIS's per-frame records (twin/loop/eis_part.py), None without EIS
+    eis: dict[str, np.ndarray] | None = None
 
     def write(self, out_dir: str | Path, rrd: bool | str | Path = True, plots: bool = True, spawn: bool = False) -> dict[str, Path]:
         """metrics.json, timeseries.csv, PNG plots and (by default) recording.rrd into out_dir."""
@@ -68,8 +70,30 @@ class RunResult:
         return paths
 
 
+def eis_settings(s: Scenario, eis: Any, overrides: dict[str, Any]):
+    """The EIS of this run (controllers/eis/eis.py EisSettings), or None: ``eis`` True / an EisSettings / a dict of
+    its fields turns it on, False off, None follows the scenario's [eis] table; ``eis.*`` overrides apply to it.
+    Its target is the scenario's desired attitude (what the MCPU is told)."""
+    from controllers.eis import EisSettings
+    table = dict(s.eis or {})
+    enabled = table.pop("enabled", bool(table))
+    on = bool(enabled) if eis is None else eis is not False
+    if not on:
+        if overrides:
+            raise OverrideError(f"eis.* overrides ({', '.join(sorted(overrides))}) need the EIS on (--eis or "
+                                "[eis] enabled = true)")
+        return None
+    if isinstance(eis, EisSettings):
+        base = eis
+    else:
+        r, p, y = s.desired_euler_rad
+        base = EisSettings(**{**table, **(eis if isinstance(eis, dict) else {})}, desired_roll_rad=r,
+                           desired_pitch_rad=p, desired_yaw_rad=y)
+    return apply_overrides(base, overrides)
+
+
 def _split_overrides(overrides: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
-    twin_o = {k: v for k, v in overrides.items() if not k.startswith("controller.")}
+    twin_o = {k: v for k, v in overrides.items() if not k.startswith(("controller.", "eis."))}
     ctrl_o = {k[len("controller."):]: v for k, v in overrides.items() if k.startswith("controller.")}
     return twin_o, ctrl_o
 
@@ -108,14 +132,16 @@ def _truth_desired_fn(s: Scenario, twin: Twin) -> Callable[[float], tuple[float,
 
 def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *, duration_s: float | None = None,
         seed: int | None = None, overrides: dict[str, Any] | None = None, baseline: bool = True,
-        progress: Callable[[int, int], None] | None = None, camera_fps: float = 0.0) -> RunResult:
-    """Run a scenario; ``camera_fps`` > 0 also renders the camera's view for the recording (slower)."""
+        progress: Callable[[int, int], None] | None = None, camera_fps: float = 0.0, eis: Any = None) -> RunResult:
+    """Run a scenario; ``camera_fps`` > 0 also renders the camera's view for the recording (slower). ``eis``: the
+    MCPU's electronic image stabilization (:func:`eis_settings`; None: the scenario's [eis] table)."""
     s = scenario if isinstance(scenario, Scenario) else load(scenario)
     s = replace(s, duration_s=duration_s if duration_s is not None else s.duration_s,
                 seed=seed if seed is not None else s.seed, overrides={**s.overrides, **(overrides or {})})
     if not (math.isfinite(s.duration_s) and s.duration_s > 0):
         raise OverrideError(f"duration_s = {s.duration_s!r} is not allowed; expected a finite number > 0")
     twin_o, ctrl_o = _split_overrides(s.overrides)
+    eis_cfg = eis_settings(s, eis, {k[len("eis."):]: v for k, v in s.overrides.items() if k.startswith("eis.")})
     cfg = twin_config(s, twin_o)
     base = s.make_base()
     twin = Twin(cfg, base, seed=s.seed)
@@ -134,7 +160,7 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
     meta = {"scenario": s.name, "seed": s.seed, "duration_s": s.duration_s, "controller": name,
             "experiment": s.experiment.meta() if s.experiment else None, "base": base.describe()}
     t0 = time.perf_counter()
-    rec = twin.run(ctrl, s.duration_s, desired_fn=desired, progress=progress, camera_fps=camera_fps)
+    rec = twin.run(ctrl, s.duration_s, desired_fn=desired, progress=progress, camera_fps=camera_fps, eis=eis_cfg)
     wall = time.perf_counter() - t0
     # The controller's yaw is relative to its start-up heading (eq. 4.29 starts at 0): add the true start-up
     # heading so that estimate and truth compare in one frame.
@@ -144,6 +170,15 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
                "placement": rec.placement}
     transient = s.settle_s + min(DEFAULT_TRANSIENT_S, s.duration_s / 4)
     metrics.update(compute_metrics(rec.ticks, rec.fine, meta, transient_s=transient))
+    if eis_cfg is not None:
+        from twin.evaluation.eis_metrics import compute_eis_metrics
+        metrics["eis"] = {"fps": eis_cfg.fps, "margin_fraction": eis_cfg.margin_fraction,
+                          "exposure_s": eis_cfg.exposure_s, "rotate_crop": eis_cfg.rotate_crop,
+                          "centering_tau_s": eis_cfg.centering_tau_s,
+                          "mid_ranging": bool(getattr(ctrl, "mid_ranging", False))}
+        metrics.update(compute_eis_metrics(rec.eis, rec.fine, exposure_s=eis_cfg.exposure_s,
+                                           width_px=eis_cfg.width_px, hfov_wide_rad=eis_cfg.hfov_wide_rad,
+                                           hfov_tele_rad=eis_cfg.hfov_tele_rad, transient_s=transient))
     metrics["attenuation_db"] = None
     if baseline and name != "hold" and s.base.get("kind", "still") != "still" and s.experiment is None:
         hold = Twin(cfg, base, seed=s.seed)
@@ -152,4 +187,5 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
         metrics["los_error_hold_deg"] = hm["los_error_deg"]
         if hm["los_error_deg"] and metrics["los_error_deg"]:
             metrics["attenuation_db"] = attenuation_db(hm["los_error_deg"]["rms"], metrics["los_error_deg"]["rms"])
-    return RunResult(s, name, metrics, rec.ticks, rec.fine, rec.imu, rec.diagnostics, meta, rec.camera_frames)
+    return RunResult(s, name, metrics, rec.ticks, rec.fine, rec.imu, rec.diagnostics, meta, rec.camera_frames,
+                     eis=rec.eis)

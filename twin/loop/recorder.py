@@ -52,6 +52,7 @@ class Recorder:
         self.imu: dict[str, np.ndarray] = {}
         self.camera_frames: tuple[np.ndarray, np.ndarray] | None = None
         self.placement: dict | None = None
+        self.eis: dict[str, np.ndarray] | None = None    # per video frame, twin/loop/eis_part.py
 
     def tick(self, i: int, t_s: float, inputs, cmd, parts) -> None:
         """Record tick i (state at t_s, before the tick's physics steps). Frame conversions happen in finish()."""

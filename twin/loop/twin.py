@@ -265,11 +265,13 @@ class Twin:
 
     # ------------------------------------------------------------------ a whole run, recorded
     def run(self, controller, duration_s: float, desired_fn=None, progress=None,
-            camera_fps: float = 0.0, camera_size: tuple[int, int] = (320, 240)) -> Recorder:
+            camera_fps: float = 0.0, camera_size: tuple[int, int] = (320, 240), eis=None) -> Recorder:
         """Run ``duration_s`` of simulated time from the current state. ``desired_fn(t) -> (roll, pitch, yaw)``
         [rad, NED] is the desired camera attitude used for the truth columns (LOS error); default level, looking
         north. ``camera_fps`` > 0 renders the camera's view (MuJoCo offscreen, headless with MUJOCO_GL=egl) into
-        ``rec.camera_frames``. ``controller`` is a v1 or v2 controller (controllers/core/interface.py)."""
+        ``rec.camera_frames``. ``controller`` is a v1 or v2 controller (controllers/core/interface.py). ``eis`` (a
+        controllers.eis.EisSettings) runs the MCPU's EIS on the controller's inputs (twin/loop/eis_part.py) into
+        ``rec.eis``."""
         if not (isinstance(duration_s, (int, float)) and math.isfinite(duration_s) and duration_s > 0):
             raise ValueError(f"duration_s = {duration_s!r} is not allowed; expected a finite number > 0")
         port = ControllerPort(controller, self.config.model.loop, self.config.model.drive.command_latency_s)
@@ -280,9 +282,16 @@ class Twin:
             self.schedule = port.schedule
         self.imu_part.keep = True
         self._view = CameraView(self.m, camera_size, camera_fps) if camera_fps > 0 else None
+        eis_part = None
+        if eis is not None:
+            from twin.loop.eis_part import EisPart
+            c = port.controller
+            eis_part = EisPart(eis, c.eis_feedback if getattr(c, "mid_ranging", False) else None)
         try:
             for i in range(n_ticks):
                 imu, enc, t_s = self.observe()
+                if eis_part is not None:       # the EIS gets the MCPU's inputs only (twin/loop/eis_part.py)
+                    eis_part.tick(imu, enc, t_s)
                 self.advance(port.step(imu, enc, t_s), mcu=port.mcu, recorder=rec)
                 rec.fine_tick(i, self.truth)
                 if progress is not None:
@@ -291,6 +300,8 @@ class Twin:
             view, self._view = self._view, None
             frames_ = view.close() if view is not None else None
         rec.finish(self.imu_part.stream())
+        if eis_part is not None:
+            rec.eis = eis_part.records()
         if frames_ is not None:
             rec.camera_frames = frames_
         return rec
