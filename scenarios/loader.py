@@ -14,6 +14,7 @@ A scenario is declared in one file; the built-in ones sit beside this module, an
     # seed = 3                     # optional: pin the sea to this seed; by default the run's seed draws the waves
     start_still_s = 3.0            # optional: at the mean pose for 3 s, then the motion faded in over fade_in_s
     fade_in_s = 5.0
+    # [base.vibration]             # optional: hull/engine vibration at the mast top (scenarios/motion/vibration.py)
 
     [mount]                        # where the camera sits on the base (forward, right, down) [m]
     lever_arm_frd_m = [1.0, 0.0, -3.0]
@@ -91,9 +92,15 @@ class Scenario:
         pose and a fade-in of the motion about it (scenarios/motion/fade.py)."""
         from scenarios.motion.registry import make_trajectory
         kind = self.base.get("kind", "still")
-        table = {k: v for k, v in self.base.items() if k not in ("kind", "start_still_s", "fade_in_s")}
+        table = {k: v for k, v in self.base.items() if k not in ("kind", "start_still_s", "fade_in_s", "vibration")}
         try:
             base = make_trajectory(kind, table, seed=self.seed if seed is None else seed)
+            if "vibration" in self.base:          # hull/engine vibration at the mast top (scenarios/motion/vibration.py)
+                from scenarios.motion.vibration import with_vibration
+                vib = self.base["vibration"]
+                if not isinstance(vib, dict):
+                    raise ValueError(f"vibration = {vib!r} is not allowed; expected a table [base.vibration]")
+                base = with_vibration(base, vib, self.seed if seed is None else seed)
             if "fade_in_s" in self.base or "start_still_s" in self.base:
                 from scenarios.motion.fade import FadeIn
                 base = FadeIn(base, self.base.get("start_still_s", 0.0), self.base.get("fade_in_s", 1.0))

@@ -23,6 +23,7 @@ from controllers.stacks.thesis import ThesisStack, ThesisStackConfig, _desired_c
 from controllers.core.overrides import apply_overrides
 from controllers.core.validation import ParameterError, bad
 from controllers.registry import ControllerContext, register
+from controllers.eis.eis import MidRanging, MidRangingSettings
 
 
 
@@ -63,9 +64,15 @@ class FeedforwardStackConfig(ThesisStackConfig):
     pan_pid: PidSettings = field(default_factory=_slew_limited(pan_pid_settings))
     tilt_pid: PidSettings = field(default_factory=_slew_limited(tilt_pid_settings))
     feedforward: FeedforwardSettings = field(default_factory=FeedforwardSettings)
+    #: the EIS's crop offset drives the references (controllers/eis/eis.py MidRanging, thesis Fig. 8.5)
+    mid_ranging: bool = False
+    mid_ranging_settings: MidRangingSettings = field(default_factory=MidRangingSettings)
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        if not isinstance(self.mid_ranging, bool) or not isinstance(self.mid_ranging_settings, MidRangingSettings):
+            raise ParameterError(f"FeedforwardStackConfig.mid_ranging = {self.mid_ranging!r} is not allowed; "
+                                 "expected true or false (and mid_ranging_settings a MidRangingSettings)")
         if not isinstance(self.feedforward, FeedforwardSettings):
             raise ParameterError(f"FeedforwardStackConfig.feedforward = {self.feedforward!r} is not allowed; "
                              "expected a FeedforwardSettings")
@@ -129,6 +136,15 @@ class FeedforwardStack(ThesisStack):
         self.laws = (FeedforwardLaw(self.loops.pan_pid, ff),
                      FeedforwardLaw(self.loops.tilt_pid, ff, (s.tilt_min_rad, s.tilt_max_rad)))
         self.ff_rates_rad_s = (0.0, 0.0)
+        self._mr = MidRanging(self.config.mid_ranging_settings, self.period_s)
+
+    @property
+    def mid_ranging(self) -> bool:
+        return self.config.mid_ranging
+
+    def eis_feedback(self, pan_offset_rad: float, tilt_offset_rad: float) -> None:
+        """The EIS's latest crop as joint offsets (mid-ranging input, twin/loop/eis_part.py)."""
+        self._mr.feed(pan_offset_rad, tilt_offset_rad)
 
     def _hold(self) -> tuple[float, float]:
         for law in self.laws:
@@ -138,9 +154,12 @@ class FeedforwardStack(ThesisStack):
 
     def _track(self, ref) -> tuple[float, float]:
         loops = self.loops
-        loops.pan_ref_rad, loops.tilt_ref_rad = ref.pan_ref_rad, ref.tilt_ref_rad
-        u_pan, rate_pan = self.laws[0].step(ref.pan_ref_rad, loops.pan_meas_rad)
-        u_tilt, rate_tilt = self.laws[1].step(ref.tilt_ref_rad, loops.tilt_meas_rad)
+        d_pan, d_tilt = self._mr.step() if self.config.mid_ranging else (0.0, 0.0)   # mid-ranging (Fig. 8.5)
+        lo, hi = self.config.reference.tilt_min_rad, self.config.reference.tilt_max_rad
+        pan_ref, tilt_ref = ref.pan_ref_rad + d_pan, min(max(ref.tilt_ref_rad + d_tilt, lo), hi)
+        loops.pan_ref_rad, loops.tilt_ref_rad = pan_ref, tilt_ref
+        u_pan, rate_pan = self.laws[0].step(pan_ref, loops.pan_meas_rad)
+        u_tilt, rate_tilt = self.laws[1].step(tilt_ref, loops.tilt_meas_rad)
         self.ff_rates_rad_s = (rate_pan, rate_tilt)
         return u_pan, u_tilt
 

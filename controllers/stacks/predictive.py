@@ -36,6 +36,7 @@ from controllers.core.units import DEG
 from controllers.core.validation import bad
 from controllers.estimation.attitude import AttitudeEstimator, EstimatorSettings
 from controllers.estimation.quaternion import QuaternionAttitude, QuaternionSettings
+from controllers.eis.eis import MidRanging, MidRangingSettings
 from controllers.pointing.reference import PanUnwrapper
 from controllers.models.ramp_inversion import RampModel, invert_interval, max_rate_step
 from controllers.registry import ControllerContext, UnknownControllerError, register
@@ -92,7 +93,9 @@ class PredictiveStackConfig:
     instability, docs/sources.md sec. 2).
     desired_*: desired camera attitude in NED [rad] (yaw relative to the start heading, as the thesis').
     period_s: the MCPU tick [s]. latency_s: the I2C latency to the MCU [s]. tilt limits [rad] (eq. 3.2).
-    drive_limits: the TMC4361A registers per axis (from the twin's model.drive, ControllerContext)."""
+    drive_limits: the TMC4361A registers per axis (from the twin's model.drive, ControllerContext).
+    mid_ranging: the EIS's crop offset drives the pointing (controllers/eis/eis.py MidRanging, thesis Fig. 8.5);
+    mid_ranging_settings: its integral time and limit."""
 
     estimator: EstimatorSettings = field(default_factory=EstimatorSettings)
     attitude: QuaternionSettings = field(default_factory=lambda: QuaternionSettings(k_p_1_s=0.01, k_i_1_s2=0.00005))
@@ -105,9 +108,13 @@ class PredictiveStackConfig:
     tilt_min_rad: float = -90.0 * DEG
     tilt_max_rad: float = 20.0 * DEG
     drive_limits: dict | None = None
+    mid_ranging: bool = False
+    mid_ranging_settings: MidRangingSettings = field(default_factory=MidRangingSettings)
 
     def __post_init__(self) -> None:
         c = "PredictiveStackConfig"
+        if not isinstance(self.mid_ranging, bool) or not isinstance(self.mid_ranging_settings, MidRangingSettings):
+            raise bad(c, "mid_ranging", self.mid_ranging, "true or false (and mid_ranging_settings a MidRangingSettings)")
         if not isinstance(self.estimator, EstimatorSettings):
             raise bad(c, "estimator", self.estimator, "an EstimatorSettings")
         if not isinstance(self.predictive, PredictiveSettings):
@@ -163,6 +170,14 @@ class PredictiveStack:
     def period_s(self) -> float:
         return self.config.period_s
 
+    @property
+    def mid_ranging(self) -> bool:
+        return self.config.mid_ranging
+
+    def eis_feedback(self, pan_offset_rad: float, tilt_offset_rad: float) -> None:
+        """The EIS's latest crop as joint offsets (mid-ranging input, twin/loop/eis_part.py)."""
+        self._mr.feed(pan_offset_rad, tilt_offset_rad)
+
     def reset(self, seed: int | None = None) -> None:
         c = self.config
         lim = c.drive_limits
@@ -177,6 +192,7 @@ class PredictiveStack:
         self.q0: dict[str, float] | None = None
         self.offset = {"pan": 0.0, "tilt": 0.0}
         self._pan = PanUnwrapper()
+        self._mr = MidRanging(c.mid_ranging_settings, c.period_s)
         R = R_body_from_ned(c.desired_roll_rad, c.desired_pitch_rad, c.desired_yaw_rad).T
         self.axis_des_ned = R[:, 0]
 
@@ -271,12 +287,14 @@ class PredictiveStack:
             dt = t - t_g
             return sum(coef[j] * dt ** (j + 1) / (j + 1) for j in range(order + 1))
 
+        mr = self._mr.step() if c.mid_ranging else (0.0, 0.0)      # mid-ranging: the crop's offset (Fig. 8.5)
+
         def joints(t: float) -> tuple[float, float, bool]:
             R_ch = R_ch0 @ _exp(integral(t) - integral(t_s))
             d = R_ch.T @ self.axis_des_ned
             pan = math.atan2(d[1], d[0])
             pan += 2 * math.pi * round((q["pan"] - pan) / (2 * math.pi))
-            tilt = math.atan2(-d[2], math.hypot(d[0], d[1]))
+            pan, tilt = pan + mr[0], math.atan2(-d[2], math.hypot(d[0], d[1])) + mr[1]
             lo, hi = c.tilt_min_rad + p.tilt_margin_rad, c.tilt_max_rad - p.tilt_margin_rad
             return pan, min(max(tilt, lo), hi), not lo <= tilt <= hi
         # 4. the goal when the next command arrives, and the rate then; 5. the ramp inversion from the chips'
