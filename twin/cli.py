@@ -106,6 +106,17 @@ def _summary(m: dict[str, Any]) -> str:
                 extra.append(f"{k}={f(a[k], unit, 2)}")
         rows.append((f"{axis} tracking rms / max", f"{f(te.get('rms'))} / {f(te.get('max'))} deg, lost steps "
                      f"{int(a.get('lost_steps') or 0)}" + (", " + ", ".join(extra) if extra else "")))
+    if m.get("image_motion_eis_px") is not None:         # the EIS beside the mechanics (twin/evaluation/eis_metrics.py)
+        for zoom in ("wide", "tele"):
+            z = (m["image_motion_eis_px"] or {}).get(zoom) or {}
+            mu = (m.get("eis_margin_used") or {}).get(zoom) or {}
+            rows.append((f"image motion {zoom} mech / +EIS rms", f"{f(z.get('mechanical_rms'), '', 2)} / "
+                         f"{f(z.get('rms'), '', 2)} px/frame, margin used p95 {f(mu.get('p95'), '', 2)}, saturated "
+                         f"{mu.get('saturated_frames', '-')}/{mu.get('frames', '-')} frames"))
+        hr, bl = m.get("horizon_roll_eis_deg") or {}, m.get("blur_tele_px") or {}
+        rows.append(("horizon roll mech / +EIS rms", f"{f(roll.get('rms'))} / {f(hr.get('rms'))} deg"))
+        rows.append(("blur tele rms / p95", f"{f(bl.get('rms'), '', 2)} / {f(bl.get('p95'), '', 2)} px per exposure "
+                     "(no crop removes it)"))
     est = m.get("estimation_error_deg")
     if est:
         rows.append(("estimation error roll/pitch/yaw", f"{f(est.get('roll'))} / {f(est.get('pitch'))} / {f(est.get('yaw'))} deg"))
@@ -168,9 +179,10 @@ def _unstable_message(e: Exception, overrides: dict[str, Any]) -> str:
 
 
 def _run_one(args: tuple) -> dict[str, Any]:
-    scenario, controller, duration, seed, overrides = args
+    scenario, controller, duration, seed, overrides, *eis = args
     from twin.run import run
-    return run(scenario, controller, duration_s=duration, seed=seed, overrides=overrides).metrics
+    return run(scenario, controller, duration_s=duration, seed=seed, overrides=overrides,
+               eis=True if eis and eis[0] else None).metrics
 
 
 def cmd_list(_: argparse.Namespace) -> int:
@@ -221,7 +233,7 @@ def cmd_run(a: argparse.Namespace) -> int:
         bar.update(i - bar.n)
     try:
         r = run(s, a.controller, duration_s=a.duration, seed=a.seed, overrides=overrides, progress=progress,
-                camera_fps=a.camera_fps or 0.0)
+                camera_fps=a.camera_fps or 0.0, eis=True if a.eis else None)
     except SimulationUnstableError as e:
         raise UserError(_unstable_message(e, overrides)) from None
     except Exception as e:
@@ -252,7 +264,7 @@ def cmd_run(a: argparse.Namespace) -> int:
 def _batch(a: argparse.Namespace, s, overrides: dict, out: Path, seeds: list[int]) -> int:
     import numpy as np
     jobs = a.jobs or os.cpu_count() or 1
-    work = [(s.source or s.name, a.controller, a.duration, seed, overrides) for seed in seeds]
+    work = [(s.source or s.name, a.controller, a.duration, seed, overrides, a.eis) for seed in seeds]
     t0 = time.perf_counter()
     if jobs == 1:
         results = [_run_one(w) for w in work]
@@ -325,6 +337,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--camera-fps", type=float, help="also render the camera's view into the recording at this rate "
                    "(MuJoCo offscreen, headless; ~3 ms per 320x240 frame)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--eis", action="store_true", help="run the MCPU's electronic image stabilization too (crop per "
+                   "frame; the scenario's [eis] table or the defaults, --set eis.margin_fraction=0.15 ...)")
     r.set_defaults(func=cmd_run)
     i = sub.add_parser("identify", help="the thesis' step identification (sec. 6.2) on one axis")
     i.add_argument("--axis", choices=("pan", "tilt"), required=True)
