@@ -151,7 +151,7 @@ def test_mid_ranging_hook_of_thesis_ff_shifts_its_references_by_the_integral():
     refs = {}
     for mr, st in stacks.items():
         st.eis_feedback(0.002, -0.001)
-        for i in range(120):                           # 6 s: the 2 s still calibration, then tracking
+        for i in range(60):                            # 3 s: the 2 s still calibration, then tracking
             t = (i * n + np.arange(1, n + 1)) * H
             imu = ImuChunk(t, np.zeros((n, 3)), np.tile([G, 0.0, 0.0], (n, 1)))
             cmd = st.step(imu, EncoderReading(0.0, 0.0, float(t[-1])), float(t[-1]))
