@@ -46,7 +46,8 @@ def _run(eis: Eis, imu: ImuChunk, frames: np.ndarray):
 @pytest.mark.parametrize("extrapolate", [True, False])
 def test_pure_yaw_the_crop_follows_the_target_exactly_up_to_the_latency(extrapolate):
     w = 0.002                                          # rad/s: stays inside the tele margin for 0.5 s
-    s = _gyro_only(extrapolate=extrapolate, gyro_latency_s=0.005)
+    # the gyro's samples are 4.8 ms late (its DLPF): the truth started turning at H - delay
+    s = _gyro_only(extrapolate=extrapolate, gyro_latency_s=0.005, gyro_delay_s=0.0048)
     eis = Eis(s)
     frames = s.frame_time_s(np.arange(1, 15))
     crops = _run(eis, _imu(2, w, 1.0), frames)
@@ -54,7 +55,7 @@ def test_pure_yaw_the_crop_follows_the_target_exactly_up_to_the_latency(extrapol
     for c, tk in zip(crops, frames):
         # the newest sample the frame may use, and the angle the EIS has (held, or extrapolated to t_k)
         t_n = math.floor((tk - s.gyro_latency_s) / H + 1e-9) * H
-        yaw = w * ((tk if extrapolate else t_n) - H)
+        yaw = w * (tk - H + s.gyro_delay_s) if extrapolate else w * (t_n - H)
         # camera yawed right by yaw: the desired (north) axis sits left of the centre by f tan(yaw)
         assert c.shift_px["tele"][0] == pytest.approx(-f * math.tan(yaw), rel=1e-9, abs=1e-9)
         assert c.shift_px["tele"][1] == pytest.approx(0.0, abs=1e-9)
@@ -63,8 +64,8 @@ def test_pure_yaw_the_crop_follows_the_target_exactly_up_to_the_latency(extrapol
     if not extrapolate:   # the residual of a held attitude is the rate times the age of the sample
         tk = frames[-1]
         t_n = math.floor((tk - s.gyro_latency_s) / H + 1e-9) * H
-        truth = -f * math.tan(w * (tk - H))
-        assert crops[-1].shift_px["tele"][0] - truth == pytest.approx(f * w * (tk - t_n), rel=1e-3)
+        truth = -f * math.tan(w * (tk - H + s.gyro_delay_s))
+        assert crops[-1].shift_px["tele"][0] - truth == pytest.approx(f * w * (tk - t_n + s.gyro_delay_s), rel=1e-3)
 
 
 def test_pure_roll_the_crop_rotates_by_the_twist_until_the_largest_roll_that_fits():
