@@ -28,7 +28,7 @@ Euler-Bernoulli cantilever mode (beta L = 1.8751, derived). A forward tip deflec
 Composition: added to the inner base motion (:class:`WithVibration`; a scenario's ``[base.vibration]`` table,
 scenarios/loader.py), rotated from the boat's axes into NED by the inner motion's mean heading at t = 0, the angles
 added to its roll and pitch (small angles: the boat's roll of ~10 deg changes the directions by < 2 %). Off unless
-a scenario asks for it. ``kind = "vibration"`` is the same on a still base (for tests and benches).
+a scenario asks for it (``kind = "still"`` with ``[base.vibration]``: the vibration alone, :class:`StillVibration`).
 """
 from __future__ import annotations
 
@@ -42,7 +42,6 @@ from scenarios.seeding import stream
 
 from .base import BaseMotion, BaseTrajectory, SineKernel, StillBase, as_times, check_range, motion_from_dofs
 from .params import params_from_dict, params_to_dict
-from .registry import register_base
 
 #: L phi'(L) / phi(L) of the first Euler-Bernoulli cantilever mode (beta L = 1.8751): derived, module doc.
 CANTILEVER_SLOPE_FACTOR = 1.3765
@@ -182,7 +181,6 @@ def with_vibration(inner: BaseTrajectory, table: dict[str, Any], seed: int | Non
     return WithVibration(inner, Vibration(params_from_dict(VibrationParams, table)))
 
 
-@register_base("vibration", seeded=True)
 class StillVibration(WithVibration):
     """The mast-top vibration alone, on a still, level base heading north."""
 

@@ -114,7 +114,7 @@ def test_the_eis_gets_only_the_mcpu_inputs():
 def test_the_base_servo_follows_the_vibration():
     from scenarios.loader import parse
     from twin.run import run
-    s = parse({"duration_s": 1.0, "controller": "hold", "base": {"kind": "vibration"},
+    s = parse({"duration_s": 1.0, "controller": "hold", "base": {"kind": "still", "vibration": {}},
                "mount": {"lever_arm_frd_m": [0.0, 0.0, -3.0]},
                "overrides": {"model": {"loop": {"truth_dt_s": 0.001}}}}, "vibration-test")
     r = run(s, "hold", baseline=False)

@@ -20,30 +20,32 @@ def _band_power(f, p, lo, hi):
     return float(np.sum(p[sel]) * (f[1] - f[0]))
 
 
-@pytest.fixture(scope="module")
-def velocity():
-    vib = Vibration(VibrationParams(seed=3))
-    _, v, _ = vib.deflection(T)
-    return vib, v
+def _velocity(**kw):
+    vib = Vibration(VibrationParams(seed=3, **kw))
+    return vib, vib.deflection(T)[1]
 
 
-def test_the_velocity_spectrum_is_the_declared_one(velocity):
-    vib, v = velocity
-    p = vib.params
+def test_the_velocity_spectrum_is_the_declared_one():
+    # each part of the declared spectrum alone (a broadband component a few 0.01 Hz from a line beats with it inside
+    # Welch's 8 s segments), then their sum's variance
+    lines, v_lines = _velocity(broadband_velocity_rms_m_s=0.0)
+    bb, v_bb = _velocity(line_velocity_rms_m_s=(0.0, 0.0))
+    both, v = _velocity()
+    p = both.params
     lo, hi = p.broadband_band_hz
     s_v = p.broadband_velocity_rms_m_s ** 2 / (hi - lo)             # declared flat PSD [(m/s)^2/Hz]
     for axis in range(3):
-        f, psd = signal.welch(v[:, axis], fs=FS, nperseg=8192)
+        f, psd = signal.welch(v_lines[:, axis], fs=FS, nperseg=8192)
         for f_line, v_rms in zip(p.lines_hz, p.line_velocity_rms_m_s):
-            # the line's power plus the broadband's inside the +-0.5 Hz window
-            got = _band_power(f, psd, f_line - 0.5, f_line + 0.5)
-            assert got == pytest.approx(v_rms ** 2 + s_v * 1.0, rel=0.05)
-        # the broadband between the lines (1 Hz windows around them removed)
-        bands = [(lo, 9.5), (10.5, 29.5), (30.5, hi)]
-        got = sum(_band_power(f, psd, a, b) for a, b in bands)
-        want = s_v * sum(b - a for a, b in bands)
-        assert got == pytest.approx(want, rel=0.08)
-        assert _band_power(f, psd, hi + 1.0, 200.0) < 1e-3 * want      # nothing above the band
+            assert _band_power(f, psd, f_line - 0.5, f_line + 0.5) == pytest.approx(v_rms ** 2, rel=0.01)
+        assert _band_power(f, psd, 0.0, 500.0) == pytest.approx(sum(x * x for x in p.line_velocity_rms_m_s),
+                                                                rel=0.01)
+        f, psd = signal.welch(v_bb[:, axis], fs=FS, nperseg=8192)
+        assert _band_power(f, psd, lo - 1.0, hi + 1.0) == pytest.approx(s_v * (hi - lo), rel=0.01)
+        for a in np.arange(lo, hi, 5.0):            # flat: each 5 Hz band holds its share (10 % because one of
+            # its 10 components may sit within Hann's +-0.24 Hz main lobe of an edge and leak across it)
+            assert _band_power(f, psd, a, a + 5.0) == pytest.approx(s_v * 5.0, rel=0.1)
+        assert _band_power(f, psd, hi + 1.0, 500.0) < 1e-3 * s_v * (hi - lo)      # nothing above the band
         total = p.broadband_velocity_rms_m_s ** 2 + sum(x * x for x in p.line_velocity_rms_m_s)
         assert float(np.var(v[:, axis])) == pytest.approx(total, rel=0.03)
 
