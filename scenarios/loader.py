@@ -14,6 +14,7 @@ A scenario is declared in one file; the built-in ones sit beside this module, an
     # seed = 3                     # optional: pin the sea to this seed; by default the run's seed draws the waves
     start_still_s = 3.0            # optional: at the mean pose for 3 s, then the motion faded in over fade_in_s
     fade_in_s = 5.0
+    # [base.vibration]             # optional: hull/engine vibration at the mast top (scenarios/motion/vibration.py)
 
     [mount]                        # where the camera sits on the base (forward, right, down) [m]
     lever_arm_frd_m = [1.0, 0.0, -3.0]
@@ -30,6 +31,10 @@ A scenario is declared in one file; the built-in ones sit beside this module, an
     [experiment]                   # optional: closed-loop joint experiment (scenarios/experiments.py)
     kind = "sine"
     axis = "tilt"
+
+    [eis]                          # optional: the MCPU's electronic image stabilization (controllers/eis/eis.py)
+    enabled = true                 # the CLI's --eis turns it on for any scenario
+    margin_fraction = 0.1          # crop margin per side; also fps, exposure_s, gyro_latency_s, centering_tau_s ...
 
     [overrides]                    # any parameter by its SI field path (controllers/core/overrides.py)
     "model.gimbal.camera_com_offset_m" = [0.01, 0.0, 0.0]
@@ -56,7 +61,7 @@ from controllers.core.validation import ParameterError
 
 SCENARIO_DIR = Path(__file__).resolve().parent
 _TOP = {"description", "duration_s", "seed", "controller", "base", "mount", "desired", "initial", "experiment",
-        "overrides"}
+        "overrides", "eis"}
 
 
 class ScenarioError(ParameterError):
@@ -78,6 +83,8 @@ class Scenario:
     experiment: Experiment | None = None
     overrides: dict[str, Any] = field(default_factory=dict)
     source: str = ""
+    #: the [eis] table (controllers/eis/eis.py EisSettings fields + ``enabled``), None without one
+    eis: dict[str, Any] | None = None
 
     def make_base(self, seed: int | None = None):
         """The base trajectory, its random sources drawn under ``seed`` (default: the scenario's seed; a ``seed``
@@ -85,9 +92,15 @@ class Scenario:
         pose and a fade-in of the motion about it (scenarios/motion/fade.py)."""
         from scenarios.motion.registry import make_trajectory
         kind = self.base.get("kind", "still")
-        table = {k: v for k, v in self.base.items() if k not in ("kind", "start_still_s", "fade_in_s")}
+        table = {k: v for k, v in self.base.items() if k not in ("kind", "start_still_s", "fade_in_s", "vibration")}
         try:
             base = make_trajectory(kind, table, seed=self.seed if seed is None else seed)
+            if "vibration" in self.base:          # hull/engine vibration at the mast top (scenarios/motion/vibration.py)
+                from scenarios.motion.vibration import with_vibration
+                vib = self.base["vibration"]
+                if not isinstance(vib, dict):
+                    raise ValueError(f"vibration = {vib!r} is not allowed; expected a table [base.vibration]")
+                base = with_vibration(base, vib, self.seed if seed is None else seed)
             if "fade_in_s" in self.base or "start_still_s" in self.base:
                 from scenarios.motion.fade import FadeIn
                 base = FadeIn(base, self.base.get("start_still_s", 0.0), self.base.get("fade_in_s", 1.0))
@@ -152,11 +165,32 @@ def parse(data: dict[str, Any], name: str, source: str = "") -> Scenario:
     if not isinstance(overrides, dict):
         raise ScenarioError(f"{name}: [overrides] must be a table of \"dotted.key\" = value")
     from controllers.core.overrides import flatten
+    eis = _eis_table(name, data["eis"]) if "eis" in data else None
     controller = data.get("controller", "pid-joint" if exp is not None else "thesis")
     return Scenario(name=name, description=str(data.get("description", "")), duration_s=duration, seed=seed,
                     controller=str(controller), base=base, lever_arm_frd_m=tuple(_num("lever", x) for x in lever),
                     desired_euler_rad=des, initial_pan_rad=pan0, initial_tilt_rad=tilt0, experiment=exp,
-                    overrides=flatten(overrides), source=source)
+                    overrides=flatten(overrides), source=source, eis=eis)
+
+
+#: the [eis] keys: ``enabled`` and the EisSettings fields a scenario may set (the target is [desired])
+EIS_KEYS = {"enabled", "fps", "frame_offset_s", "margin_fraction", "exposure_s", "gyro_latency_s", "gyro_delay_s",
+            "extrapolate", "rotate_crop", "centering_tau_s"}
+
+
+def _eis_table(name: str, table: Any) -> dict[str, Any]:
+    """The [eis] table, checked now (unknown keys, and the values through EisSettings' own validation)."""
+    if not isinstance(table, dict):
+        raise ScenarioError(f"{name}: [eis] must be a table, e.g. enabled = true, margin_fraction = 0.1")
+    _check_keys(f"{name}: [eis]", table, EIS_KEYS)
+    if not isinstance(table.get("enabled", True), bool):
+        raise ScenarioError(f"{name}: [eis] enabled = {table['enabled']!r} is not allowed; expected true or false")
+    from controllers.eis import EisSettings
+    try:
+        EisSettings(**{k: v for k, v in table.items() if k != "enabled"})
+    except (ValueError, TypeError) as e:
+        raise ScenarioError(f"{name}: [eis] {e}") from None
+    return dict(table)
 
 
 def builtin_names() -> list[str]:

@@ -44,6 +44,7 @@ from controllers.core.units import DEG
 from controllers.core.validation import bad
 from controllers.estimation.attitude import AttitudeEstimator, EstimatorSettings
 from controllers.estimation.quaternion import QuaternionAttitude, QuaternionSettings
+from controllers.eis.eis import MidRanging, MidRangingSettings
 from controllers.pointing.axis import tilt_for_pan
 from controllers.pointing.reference import PanUnwrapper
 from controllers.models.ramp_inversion import RampModel, invert_interval, max_rate_step
@@ -121,7 +122,9 @@ class PredictiveStackConfig:
     instability, docs/sources.md sec. 2).
     desired_*: desired camera attitude in NED [rad] (yaw relative to the start heading, as the thesis').
     period_s: the MCPU tick [s]. latency_s: the I2C latency to the MCU [s]. tilt limits [rad] (eq. 3.2).
-    drive_limits: the TMC4361A registers per axis (from the twin's model.drive, ControllerContext)."""
+    drive_limits: the TMC4361A registers per axis (from the twin's model.drive, ControllerContext).
+    mid_ranging: the EIS's crop offset drives the pointing (controllers/eis/eis.py MidRanging, thesis Fig. 8.5);
+    mid_ranging_settings: its integral time and limit."""
 
     estimator: EstimatorSettings = field(default_factory=EstimatorSettings)
     attitude: QuaternionSettings = field(default_factory=lambda: QuaternionSettings(k_p_1_s=0.01, k_i_1_s2=0.00005))
@@ -134,9 +137,13 @@ class PredictiveStackConfig:
     tilt_min_rad: float = -90.0 * DEG
     tilt_max_rad: float = 20.0 * DEG
     drive_limits: dict | None = None
+    mid_ranging: bool = False
+    mid_ranging_settings: MidRangingSettings = field(default_factory=MidRangingSettings)
 
     def __post_init__(self) -> None:
         c = "PredictiveStackConfig"
+        if not isinstance(self.mid_ranging, bool) or not isinstance(self.mid_ranging_settings, MidRangingSettings):
+            raise bad(c, "mid_ranging", self.mid_ranging, "true or false (and mid_ranging_settings a MidRangingSettings)")
         if not isinstance(self.estimator, EstimatorSettings):
             raise bad(c, "estimator", self.estimator, "an EstimatorSettings")
         if not isinstance(self.predictive, PredictiveSettings):
@@ -192,6 +199,14 @@ class PredictiveStack:
     def period_s(self) -> float:
         return self.config.period_s
 
+    @property
+    def mid_ranging(self) -> bool:
+        return self.config.mid_ranging
+
+    def eis_feedback(self, pan_offset_rad: float, tilt_offset_rad: float) -> None:
+        """The EIS's latest crop as joint offsets (mid-ranging input, twin/loop/eis_part.py)."""
+        self._mr.feed(pan_offset_rad, tilt_offset_rad)
+
     def reset(self, seed: int | None = None) -> None:
         c = self.config
         lim = c.drive_limits
@@ -209,6 +224,7 @@ class PredictiveStack:
         self.in_keyhole = False
         self._pan_hold: float | None = None          # the pan held while the axis is in the keyhole
         self._pan_traj: tuple[float, float] | None = None
+        self._mr = MidRanging(c.mid_ranging_settings, c.period_s)
         R = R_body_from_ned(c.desired_roll_rad, c.desired_pitch_rad, c.desired_yaw_rad).T
         self.axis_des_ned = R[:, 0]
 
@@ -326,6 +342,8 @@ class PredictiveStack:
             dt = t - t_g
             return sum(coef[j] * dt ** (j + 1) / (j + 1) for j in range(order + 1))
 
+        mr = self._mr.step() if c.mid_ranging else (0.0, 0.0)      # mid-ranging: the crop's offset (Fig. 8.5)
+
         def axis_c(t: float) -> np.ndarray:
             """The desired optical axis in the predicted chassis frame at t."""
             return (R_ch0 @ _exp(integral(t) - integral(t_s))).T @ self.axis_des_ned
@@ -351,7 +369,7 @@ class PredictiveStack:
                 d = axis_c(tt)
                 pw = math.atan2(d[1], d[0])
                 pans.append(pw + 2 * math.pi * round((q["pan"] - pw) / (2 * math.pi)))
-            pan_goal, pan_rate = pans[1], (pans[2] - pans[0]) / (2 * dt)
+            pan_goal, pan_rate = pans[1] + mr[0], (pans[2] - pans[0]) / (2 * dt)
             if p.pan_accel_fraction > 0:
                 pan_goal, pan_rate = self._pan_trajectory(pan_goal, pan_rate, q["pan"] + qd["pan"] * (t_b - t_s),
                                                           qd["pan"])
@@ -372,7 +390,7 @@ class PredictiveStack:
                                         c.period_s, self.dv_max["pan"])
         x_b, v_b = ms["pan"].state_after(out["pan"], c.period_s)
         pan_b = x_b + self.q0["pan"] + self.offset["pan"]
-        tb = tilt_for_pan(d_b, pan_b, lo, hi)
+        tb = min(max(tilt_for_pan(d_b, pan_b, lo, hi) + mr[1], lo), hi)
         t_p = tilt_for_pan(axis_c(t_b + dt), pan_b + v_b * dt, lo, hi)
         t_m = tilt_for_pan(axis_c(t_b - dt), pan_b - v_b * dt, lo, hi)
         tilt_star = math.atan2(-d_b[2], math.hypot(d_b[0], d_b[1]))
