@@ -22,6 +22,7 @@ STREAMS = {
            "of their names, so they never coincide",
     "encoder/pan": "the pan encoder's noise: twin/sensors/encoder.py",
     "encoder/tilt": "the tilt encoder's noise: twin/sensors/encoder.py",
+    "base/vibration": "the mast-top vibration's broadband frequencies and phases: scenarios/motion/vibration.py",
 }
 
 
