@@ -146,6 +146,8 @@ def _check_run_flags(a: argparse.Namespace) -> list[int] | None:
         raise UserError(f"--jobs {a.jobs} without --seeds: --jobs runs the seeds of a batch in parallel")
     if a.camera_fps is not None and not (math.isfinite(a.camera_fps) and 0 < a.camera_fps <= 60):
         raise UserError(f"--camera-fps {a.camera_fps:g}: expected a frame rate in (0, 60] frames/s")
+    if a.video and a.seeds:
+        raise UserError("--video with --seeds: a video shows one run; give one --seed")
     if a.out:
         _check_out_dir("--out", Path(a.out))
     if a.rrd:
@@ -221,13 +223,14 @@ def cmd_run(a: argparse.Namespace) -> int:
         bar.update(i - bar.n)
     try:
         r = run(s, a.controller, duration_s=a.duration, seed=a.seed, overrides=overrides, progress=progress,
-                camera_fps=a.camera_fps or 0.0)
+                camera_fps=a.camera_fps or 0.0, video=a.video)
     except SimulationUnstableError as e:
         raise UserError(_unstable_message(e, overrides)) from None
     except Exception as e:
         import mujoco
-        if a.camera_fps and isinstance(e, mujoco.FatalError):
-            raise UserError(f"--camera-fps {a.camera_fps:g}: MuJoCo could not render offscreen with "
+        if (a.camera_fps or a.video) and isinstance(e, mujoco.FatalError):
+            flag = "--video" if a.video else f"--camera-fps {a.camera_fps:g}"
+            raise UserError(f"{flag}: MuJoCo could not render offscreen with "
                             f"MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r} ({str(e).splitlines()[0]}); "
                             "try MUJOCO_GL=egl or MUJOCO_GL=osmesa") from None
         raise
@@ -244,6 +247,8 @@ def cmd_run(a: argparse.Namespace) -> int:
         paths = r.write(out, rrd=rrd, spawn=False)
     print(f"ptz-twin run {s.name}  ->  {out}/")
     print(_summary(r.metrics))
+    if "video" in paths:
+        print(f"video: {paths['video']}")
     if "recording" in paths:
         print(f"open the recording with:  rerun {paths['recording']}")
     return 0
@@ -324,6 +329,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--spawn", action="store_true", help="open the rerun viewer")
     r.add_argument("--camera-fps", type=float, help="also render the camera's view into the recording at this rate "
                    "(MuJoCo offscreen, headless; ~3 ms per 320x240 frame)")
+    r.add_argument("--video", action="store_true", help="also write video.mp4: tele and wide view, held still | "
+                   "stabilized | stabilized + EIS, with time and px/frame (renders a hold run too; docs/video.md)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=cmd_run)
     i = sub.add_parser("identify", help="the thesis' step identification (sec. 6.2) on one axis")

@@ -48,9 +48,17 @@ class RunResult:
     diagnostics: dict[str, np.ndarray]
     meta: dict[str, Any] = field(default_factory=dict)
     camera_frames: tuple[np.ndarray, np.ndarray] | None = None
+    # The hold baseline (same seed) when a video was asked for: its truth table and its rendered frames.
+    hold_fine: dict[str, np.ndarray] | None = None
+    hold_camera_frames: tuple[np.ndarray, np.ndarray] | None = None
+    # Electronic image stabilization per video frame (contract in docs/video.md): eis_frame_t_s (N,),
+    # eis_shift_tele_px / eis_shift_wide_px (N, 2) sensor px (+x right, +y down), eis_roll_rad (N,) (+ = CCW).
+    eis: dict[str, np.ndarray] | None = None
+    video: bool = False
 
     def write(self, out_dir: str | Path, rrd: bool | str | Path = True, plots: bool = True, spawn: bool = False) -> dict[str, Path]:
-        """metrics.json, timeseries.csv, PNG plots and (by default) recording.rrd into out_dir."""
+        """metrics.json, timeseries.csv, PNG plots, video.mp4 (runs with ``video=True``) and (by default)
+        recording.rrd into out_dir."""
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         paths = {"metrics": out / "metrics.json", "timeseries": out / "timeseries.csv"}
@@ -60,11 +68,16 @@ class RunResult:
             from twin.outputs.plots import write_plots
             for p in write_plots(self.ticks, self.fine, self.imu, self.meta, out):
                 paths[p.stem] = p
+        if self.video and self.camera_frames is not None:
+            from twin.outputs.video import write_video
+            paths["video"] = write_video(out / "video.mp4", self)
         if rrd or spawn:
             from twin.outputs.recording import write_recording
             target = out / "recording.rrd" if rrd is True or not rrd else Path(rrd)
             paths["recording"] = write_recording(target, self.ticks, self.fine, self.imu, self.meta, spawn=spawn,
-                                                 camera_frames=self.camera_frames)
+                                                 camera_frames=None if "video" in paths else self.camera_frames,
+                                                 video=paths.get("video"),
+                                                 video_t_s=None if "video" not in paths else self.camera_frames[0])
         return paths
 
 
@@ -108,8 +121,12 @@ def _truth_desired_fn(s: Scenario, twin: Twin) -> Callable[[float], tuple[float,
 
 def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *, duration_s: float | None = None,
         seed: int | None = None, overrides: dict[str, Any] | None = None, baseline: bool = True,
-        progress: Callable[[int, int], None] | None = None, camera_fps: float = 0.0) -> RunResult:
-    """Run a scenario; ``camera_fps`` > 0 also renders the camera's view for the recording (slower)."""
+        progress: Callable[[int, int], None] | None = None, camera_fps: float = 0.0,
+        camera_size: tuple[int, int] | None = None, video: bool = False) -> RunResult:
+    """Run a scenario; ``camera_fps`` > 0 also renders the camera's tele and wide view (``camera_size`` W x H px,
+    default 320 x 240) for the recording (slower). ``video=True`` renders at the video rate and size
+    (twin/outputs/video.py: 30 fps, 480 x 270 unless given) for this run *and* the hold baseline (same seed), so
+    that ``write`` can compose the side-by-side video.mp4."""
     s = scenario if isinstance(scenario, Scenario) else load(scenario)
     s = replace(s, duration_s=duration_s if duration_s is not None else s.duration_s,
                 seed=seed if seed is not None else s.seed, overrides={**s.overrides, **(overrides or {})})
@@ -133,8 +150,13 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
         ctrl = controller
     meta = {"scenario": s.name, "seed": s.seed, "duration_s": s.duration_s, "controller": name,
             "experiment": s.experiment.meta() if s.experiment else None, "base": base.describe()}
+    if video:
+        from twin.outputs.video import PANEL_SIZE_PX, VIDEO_FPS
+        camera_fps = camera_fps or VIDEO_FPS
+        camera_size = camera_size or PANEL_SIZE_PX
+    cam_kw = {"camera_fps": camera_fps} if camera_size is None else {"camera_fps": camera_fps, "camera_size": tuple(camera_size)}
     t0 = time.perf_counter()
-    rec = twin.run(ctrl, s.duration_s, desired_fn=desired, progress=progress, camera_fps=camera_fps)
+    rec = twin.run(ctrl, s.duration_s, desired_fn=desired, progress=progress, **cam_kw)
     wall = time.perf_counter() - t0
     # The controller's yaw is relative to its start-up heading (eq. 4.29 starts at 0): add the true start-up
     # heading so that estimate and truth compare in one frame.
@@ -145,11 +167,18 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
     transient = s.settle_s + min(DEFAULT_TRANSIENT_S, s.duration_s / 4)
     metrics.update(compute_metrics(rec.ticks, rec.fine, meta, transient_s=transient))
     metrics["attenuation_db"] = None
-    if baseline and name != "hold" and s.base.get("kind", "still") != "still" and s.experiment is None:
+    hrec = rec if video and name == "hold" else None
+    want_hold = baseline and name != "hold" and s.base.get("kind", "still") != "still" and s.experiment is None
+    if want_hold or (video and hrec is None):
         hold = Twin(cfg, base, seed=s.seed)
-        hrec = hold.run(HoldController(cfg.model.loop.controller_dt_s), s.duration_s, desired_fn=_truth_desired_fn(s, hold))
+        hrec = hold.run(HoldController(cfg.model.loop.controller_dt_s), s.duration_s, desired_fn=_truth_desired_fn(s, hold),
+                        **(cam_kw if video else {}))
+    if want_hold:
         hm = compute_metrics(hrec.ticks, hrec.fine, meta, transient_s=transient)
         metrics["los_error_hold_deg"] = hm["los_error_deg"]
         if hm["los_error_deg"] and metrics["los_error_deg"]:
             metrics["attenuation_db"] = attenuation_db(hm["los_error_deg"]["rms"], metrics["los_error_deg"]["rms"])
-    return RunResult(s, name, metrics, rec.ticks, rec.fine, rec.imu, rec.diagnostics, meta, rec.camera_frames)
+    result = RunResult(s, name, metrics, rec.ticks, rec.fine, rec.imu, rec.diagnostics, meta, rec.camera_frames)
+    if video:
+        result.video, result.hold_fine, result.hold_camera_frames = True, hrec.fine, hrec.camera_frames
+    return result

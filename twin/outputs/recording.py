@@ -5,7 +5,10 @@ cheaper per row than ``log`` (docs/api_notes.md sec. 7). Entities (timeline ``si
 
 * ``world`` (RIGHT_HAND_Z_UP = MuJoCo's North-West-Up), ``world/{base,chassis,pan,tilt}``: world-frame
   Transform3D per ``fine`` sample (200 Hz) and a static box/cylinder; ``world/optical_axis/{actual,desired}``:
-  0.5 m Arrows3D from the camera at 20 Hz; ``world/camera/image``: JPEG frames (optional).
+  0.5 m Arrows3D from the camera at 20 Hz; ``world/camera/image``: JPEG frames (optional); ``video``: the run's
+  composed video.mp4 (twin/outputs/video.py) as one ``AssetVideo`` with a ``VideoFrameReference`` per frame at its
+  sim time (optional; the same frames at H.264 size instead of a JPEG per frame. The native viewer decodes H.264
+  with an ``ffmpeg`` on PATH, docs/video.md).
 * ``plots/pan|tilt/{ref,encoder,true}`` [deg], ``plots/los_error_deg``, ``plots/roll_error_deg``,
   ``plots/imu/gyro`` [deg/s] and ``plots/imu/accel`` [m/s^2] (3 series each, sensor axes X_s, Y_s, Z_s),
   ``plots/estimate|truth/{roll,pitch,yaw}`` [deg], ``plots/cmd/{pan,tilt}`` [deg/s], ``plots/lost_steps/{pan,tilt}``.
@@ -68,10 +71,12 @@ class _Writer:
                               columns=rr.Scalars.columns(scalars=values[ok]))
 
 
-def _blueprint(with_image: bool) -> rrb.Blueprint:
+def _blueprint(with_image: bool, with_video: bool = False) -> rrb.Blueprint:
     left = [rrb.Spatial3DView(origin="/world", contents=["+ /world/**", "- /world/camera/**"], name="3D twin")]
     if with_image:
         left.append(rrb.Spatial2DView(origin="/world/camera/image", name="camera"))
+    if with_video:
+        left.append(rrb.Spatial2DView(origin="/video", name="video: held | stabilized | EIS"))
     ts = rrb.TimeSeriesView
     return rrb.Blueprint(
         rrb.Horizontal(
@@ -191,6 +196,17 @@ def _log_frames(rec: rr.RecordingStream, t_frames: np.ndarray, frames: np.ndarra
     rec.reset_time()
 
 
+def _log_video(rec: rr.RecordingStream, video: Path, t_frames: np.ndarray) -> None:
+    """The MP4 as a static asset and, per video frame k, a reference to its timestamp at sim time t_frames[k]."""
+    asset = rr.AssetVideo(path=video)
+    rec.log("video", asset, static=True)
+    ts_ns = np.asarray(asset.read_frame_timestamps_nanos())
+    n = min(ts_ns.size, t_frames.size)
+    if n:
+        rec.send_columns("video", indexes=[rr.TimeColumn(TIMELINE, duration=t_frames[:n])],
+                         columns=rr.VideoFrameReference.columns_nanos(ts_ns[:n]))
+
+
 def _spawn_viewer(rec: rr.RecordingStream) -> bool:
     """Start the rerun viewer (the one installed beside this Python first); False with a warning if it cannot."""
     bindir = os.path.dirname(sys.executable)
@@ -207,18 +223,26 @@ def _spawn_viewer(rec: rr.RecordingStream) -> bool:
 
 def write_recording(path: str | Path, ticks: Mapping[str, Any], fine: Mapping[str, Any], imu: Mapping[str, Any],
                     meta: Mapping[str, Any] | None, *, spawn: bool = False,
-                    camera_frames: tuple[Any, Any] | None = None, jpeg_quality: int = 80) -> Path:
+                    camera_frames: tuple[Any, Any] | None = None, jpeg_quality: int = 80,
+                    video: str | Path | None = None, video_t_s: Any = None) -> Path:
     """Write the run to an .rrd file (complete and flushed on return); optionally also stream to a spawned viewer.
 
     camera_frames: optional (t_s (F,), frames uint8 (F, H, W, 3)) logged as ``world/camera/image`` (JPEG).
+    video, video_t_s: optional MP4 file and the sim time [s] of each of its frames, logged as ``video``.
     """
     if not (isinstance(jpeg_quality, int) and 1 <= jpeg_quality <= 100):
         raise ValueError(f"write_recording: jpeg_quality = {jpeg_quality!r} is not allowed; expected 1 ... 100")
     checked_frames = None if camera_frames is None else _check_frames(camera_frames)
+    if video is not None:
+        video = Path(video)
+        video_t_s = np.asarray(video_t_s if video_t_s is not None else [], dtype=float).reshape(-1)
+        if not video.is_file() or not np.all(np.isfinite(video_t_s)):
+            raise ValueError(f"write_recording: video = {str(video)!r} with {video_t_s.size} frame times is not "
+                             "allowed; expected an existing MP4 file and finite frame times [s]")
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     meta = dict(meta or {})
-    blueprint = _blueprint(camera_frames is not None)
+    blueprint = _blueprint(camera_frames is not None, video is not None)
     rec = rr.RecordingStream("ptz-twin")
     rec.set_log_time_enabled(False)  # only sim_time: the file does not depend on the wall clock of the writer
     if spawn and _spawn_viewer(rec):
@@ -235,6 +259,8 @@ def write_recording(path: str | Path, ticks: Mapping[str, Any], fine: Mapping[st
         _log_series(_Writer(rec), ticks, fine, imu)
         if checked_frames is not None:
             _log_frames(rec, *checked_frames, jpeg_quality)
+        if video is not None:
+            _log_video(rec, video, video_t_s)
     finally:
         rec.flush()
         rec.disconnect()  # closes the file sink and writes the footer
