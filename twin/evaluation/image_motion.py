@@ -31,13 +31,14 @@ from skimage.registration import phase_cross_correlation
 
 from twin.evaluation.metrics import CameraOptics, _unit_quats
 
-# Sub-pixel resolution of the phase correlation: 1/20 px (upsampled DFT, Guizar-Sicairos et al. 2008). Assumption:
-# well below the 1 px/frame that matters, at a modest cost.
-UPSAMPLE = 20
+# Sub-pixel resolution of the phase correlation: 1/10 render px (upsampled DFT, Guizar-Sicairos et al. 2008).
+# Assumption: 0.6 px of the 1080p sensor for a 320 px render, well below the 1 px/frame that matters.
+UPSAMPLE = 10
 
 
 def frame_shifts_px(frames: Any, upsample: int = UPSAMPLE) -> tuple[np.ndarray, np.ndarray]:
-    """Content motion between consecutive frames [render px], (F-1, 2) as (right, down), and the registration error.
+    """Content motion between consecutive frames [render px], (F-1, 2) as (right, down), and skimage's error
+    (with phase normalization it is not a usable quality figure; kept for callers that normalize differently).
 
     ``frames``: uint8 (F, H, W, 3). Each frame is converted to grey and multiplied by a Hann window (suppresses
     the border discontinuity a non-periodic image has in the DFT). The content of frame k+1 sits at
@@ -102,13 +103,12 @@ def compare(camera_frames: Any, fine: dict, lens: str = "tele", t_from_s: float 
     frames = camera_frames.views[lens] if hasattr(camera_frames, "views") else np.asarray(camera_frames[1])
     scale = optics.width_px / frames.shape[2]
     hfov = optics.hfov_tele_rad if lens == "tele" else optics.hfov_wide_rad
-    image, err = frame_shifts_px(frames)
+    image, _ = frame_shifts_px(frames)
     image *= scale
     axis = axis_shifts_px(t, fine["t_s"], fine["cam_quat_ned_wxyz"], hfov, optics)
     sel = t[:-1] >= t_from_s
-    image, axis, err = image[sel], axis[sel], err[sel]
+    image, axis = image[sel], axis[sel]
     r_img, r_ax = rms(image), rms(axis)
     return {"lens": lens, "frames": int(sel.sum()), "image_rms_px": r_img, "axis_rms_px": r_ax,
             "ratio": r_img / r_ax if r_ax > 0 else None, "difference_rms_px": rms(image - axis),
-            "registration_error_max": float(err.max()) if err.size else None,
             "series": {"t_s": t[:-1][sel], "image_px": image, "axis_px": axis}}
