@@ -51,9 +51,10 @@ def test_image_based_px_per_frame_agrees_with_the_optical_axis_metric(shaker_run
     c = compare(r.camera_frames, r.fine, "tele", optics=CameraOptics())
     assert c["frames"] >= 45
     assert c["axis_rms_px"] > 50.0, "the scenario must move the tele image visibly"
-    # The RMS px/frame, image vs metric, within 10 %; and per component (right, down) with the sign.
+    # The RMS px/frame, image vs metric, within 10 % (issue 11); per component (right, down) with the sign, the
+    # difference within 3 % of the RMS (measured 0.7 %): also catches a 10 % FOV error, which moves the RMS by 9 %.
     assert abs(c["ratio"] - 1.0) < 0.10, c
-    assert c["difference_rms_px"] < 0.10 * c["axis_rms_px"], c
+    assert c["difference_rms_px"] < 0.03 * c["axis_rms_px"], c
     img, ax = c["series"]["image_px"], c["series"]["axis_px"]
     for i in range(2):
         assert np.corrcoef(img[:, i], ax[:, i])[0, 1] > 0.98
