@@ -146,6 +146,8 @@ def _check_run_flags(a: argparse.Namespace) -> list[int] | None:
         raise UserError(f"--jobs {a.jobs} without --seeds: --jobs runs the seeds of a batch in parallel")
     if a.camera_fps is not None and not (math.isfinite(a.camera_fps) and 0 < a.camera_fps <= 60):
         raise UserError(f"--camera-fps {a.camera_fps:g}: expected a frame rate in (0, 60] frames/s")
+    if a.video and a.camera_fps is not None and a.camera_fps != 30:
+        raise UserError(f"--video with --camera-fps {a.camera_fps:g}: the video renders at 30 fps; drop --camera-fps")
     if a.video and a.seeds:
         raise UserError("--video with --seeds: a video shows one run; give one --seed")
     if a.out:

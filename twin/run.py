@@ -152,7 +152,10 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
             "experiment": s.experiment.meta() if s.experiment else None, "base": base.describe()}
     if video:
         from twin.outputs.video import PANEL_SIZE_PX, VIDEO_FPS
-        camera_fps = camera_fps or VIDEO_FPS
+        if camera_fps and camera_fps != VIDEO_FPS:
+            raise OverrideError(f"camera_fps = {camera_fps!r} with video=True is not allowed; expected 0 or "
+                                f"{VIDEO_FPS:g} (the video and its metric run at {VIDEO_FPS:g} fps)")
+        camera_fps = VIDEO_FPS
         camera_size = camera_size or PANEL_SIZE_PX
     cam_kw = {"camera_fps": camera_fps} if camera_size is None else {"camera_fps": camera_fps, "camera_size": tuple(camera_size)}
     t0 = time.perf_counter()

@@ -152,3 +152,11 @@ def test_video_with_and_without_eis(shaker_run, tmp_path):
         st = cont.streams.video[0]
         assert (st.codec_context.name, st.width, st.height) == ("h264", comp3.W, comp3.H)
         assert sum(1 for _ in cont.decode(video=0)) == n
+
+
+@pytest.mark.parametrize("argv, msg", [(["--video", "--seeds", "0-1"], "--seeds"),
+                                       (["--video", "--camera-fps", "10"], "30 fps")])
+def test_cli_refuses_video_flags_that_cannot_make_one_video(argv, msg, capsys, tmp_path):
+    from twin.cli import EXIT_USAGE, main
+    assert main(["run", "boat", "--duration", "1", "--out", str(tmp_path / "o"), *argv]) == EXIT_USAGE
+    assert msg in capsys.readouterr().err
