@@ -73,7 +73,12 @@ class PredictiveSettings:
         with pan*, 1.08 with the trajectory; the oracle 1.16). 0.75 chosen on seeds 5-7 (30 s) from 0.2/0.4/0.75 x
         AMAX 20 rad/s^2: look-down LOS 0.95/0.85/0.86 deg, nadir 2.15/1.24/1.15 deg; boat-abeam and shakespear
         unchanged. pan_rate_limit_rad_s: its rate limit (200 deg/s: 80 % of the MPU-6050's +-250 deg/s range,
-        as controllers/pointing/axis.py PAN_RATE_LIMIT_RAD_S; the drive's VMAX if lower).
+        as controllers/pointing/axis.py PAN_RATE_LIMIT_RAD_S; the drive's VMAX if lower). pan_filter_cone_rad:
+        outside this cone about the pan axis pan* is well-conditioned (its sensitivity to the chassis' motion is
+        1/sin of the axis' angle from the pan axis: <= 2 at 30 deg, the assumption) and the trajectory is pan* itself
+        wherever the limits allow; inside, the trajectory's law (which lags by about a tick) always runs and smooths
+        pan*. Measured (30 s): shakespear seeds 0/1 tele 5.17/5.23 px with the law everywhere, 4.90/4.92 with pan*
+        itself; boat-look-down seed 1 (60 s) LOS 1.08 deg with the law, 3.6 deg with pan* itself.
     """
 
     mcu_period_s: float = 0.01
@@ -87,6 +92,7 @@ class PredictiveSettings:
     keyhole_hysteresis_rad: float = 0.5 * DEG
     pan_accel_fraction: float = 0.75
     pan_rate_limit_rad_s: float = 200.0 * DEG
+    pan_filter_cone_rad: float = 30.0 * DEG
 
     def __post_init__(self) -> None:
         c = "PredictiveSettings"
@@ -98,6 +104,8 @@ class PredictiveSettings:
             raise bad(c, "estimator", self.estimator, "'quaternion' or 'thesis'")
         if not (isinstance(self.fit_order, int) and 0 <= self.fit_order <= 3):
             raise bad(c, "fit_order", self.fit_order, "an integer in [0, 3]")
+        if not (isinstance(self.pan_filter_cone_rad, (int, float)) and 0 <= self.pan_filter_cone_rad <= math.pi / 2):
+            raise bad(c, "pan_filter_cone_rad", self.pan_filter_cone_rad, "an angle in [0, pi/2] [rad]")
         if not (isinstance(self.pan_accel_fraction, (int, float)) and 0 <= self.pan_accel_fraction <= 1):
             raise bad(c, "pan_accel_fraction", self.pan_accel_fraction, "a number in [0, 1]")
         if not (isinstance(self.pan_rate_limit_rad_s, (int, float)) and math.isfinite(self.pan_rate_limit_rad_s)
@@ -255,7 +263,8 @@ class PredictiveStack:
         m.advance_until(t)
         return m.x
 
-    def _pan_trajectory(self, goal: float, goal_rate: float, x0: float, v0: float) -> tuple[float, float]:
+    def _pan_trajectory(self, goal: float, goal_rate: float, x0: float, v0: float,
+                        beta_pole_rad: float) -> tuple[float, float]:
         """One tick of a rate- and acceleration-limited pan trajectory that tracks pan* (position and rate at t_b):
         near the pan axis pan* turns faster than the drive can, and a goal the ramp cannot reach makes the
         inversion overshoot; tilt carries the axis for the pan this trajectory is at (tilt_for_pan)."""
@@ -267,6 +276,10 @@ class PredictiveStack:
         if self._pan_traj is None:
             self._pan_traj = (x0, v0)
         x, v = self._pan_traj
+        if (beta_pole_rad > p.pan_filter_cone_rad and abs(goal_rate - v) <= a * dt
+                and abs(goal - (x + 0.5 * (v + goal_rate) * dt)) <= a * dt * dt):
+            self._pan_traj = (goal, goal_rate)           # well-conditioned and trackable: pan* itself
+            return goal, goal_rate
         x_next = x + v * dt
         e = goal - x_next
         ae = abs(e)
@@ -372,7 +385,7 @@ class PredictiveStack:
             pan_goal, pan_rate = pans[1] + mr[0], (pans[2] - pans[0]) / (2 * dt)
             if p.pan_accel_fraction > 0:
                 pan_goal, pan_rate = self._pan_trajectory(pan_goal, pan_rate, q["pan"] + qd["pan"] * (t_b - t_s),
-                                                          qd["pan"])
+                                                          qd["pan"], beta_pole)
         # 5. the ramp inversion from the chips' state when this command arrives (their pending targets applied);
         # then tilt carries the axis for the pan the chip will *be at* (the tilt on the reachable arc closest to the
         # axis: axis.tilt_for_pan), so a pan that lags (or holds in the keyhole) costs at most the axis' angle from
