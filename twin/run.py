@@ -15,7 +15,7 @@ import math
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
@@ -106,15 +106,51 @@ def _truth_desired_fn(s: Scenario, twin: Twin) -> Callable[[float], tuple[float,
     return lambda t: (r, p, y + yaw0)
 
 
-def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *, duration_s: float | None = None,
-        seed: int | None = None, overrides: dict[str, Any] | None = None, baseline: bool = True,
-        progress: Callable[[int, int], None] | None = None, camera_fps: float = 0.0) -> RunResult:
-    """Run a scenario; ``camera_fps`` > 0 also renders the camera's view for the recording (slower)."""
+def _resolve(scenario: Scenario | str | Path, duration_s: float | None, seed: int | None,
+             overrides: dict[str, Any] | None) -> Scenario:
     s = scenario if isinstance(scenario, Scenario) else load(scenario)
     s = replace(s, duration_s=duration_s if duration_s is not None else s.duration_s,
                 seed=seed if seed is not None else s.seed, overrides={**s.overrides, **(overrides or {})})
     if not (math.isfinite(s.duration_s) and s.duration_s > 0):
         raise OverrideError(f"duration_s = {s.duration_s!r} is not allowed; expected a finite number > 0")
+    return s
+
+
+def _needs_baseline(s: Scenario, controller_name: str) -> bool:
+    return controller_name != "hold" and s.base.get("kind", "still") != "still" and s.experiment is None
+
+
+def _hold_los(s: Scenario, cfg: TwinConfig, base: Any, meta: dict[str, Any], transient_s: float) -> dict | None:
+    """``los_error_deg`` of the camera held still (motors at rest) on the same base motion, seed and twin."""
+    hold = Twin(cfg, base, seed=s.seed)
+    hrec = hold.run(HoldController(cfg.model.loop.controller_dt_s), s.duration_s, desired_fn=_truth_desired_fn(s, hold))
+    return compute_metrics(hrec.ticks, hrec.fine, meta, transient_s=transient_s)["los_error_deg"]
+
+
+def hold_baseline(scenario: Scenario | str | Path, *, duration_s: float | None = None, seed: int | None = None,
+                  overrides: dict[str, Any] | None = None) -> dict | None:
+    """The hold baseline of :func:`run`'s ``attenuation_db`` (its ``los_error_hold_deg``), computed alone so that
+    a batch computes it once per (scenario, seed, duration, twin overrides) and hands it to every run there as
+    ``run(..., baseline=that)``. It does not depend on the controller: ``controller.*`` overrides are ignored.
+    None where :func:`run` computes no baseline (a still base, an experiment)."""
+    s = _resolve(scenario, duration_s, seed, overrides)
+    if not _needs_baseline(s, ""):
+        return None
+    twin_o, _ = _split_overrides(s.overrides)
+    cfg = twin_config(s, twin_o)
+    meta = {"scenario": s.name, "seed": s.seed, "duration_s": s.duration_s, "experiment": None}
+    return _hold_los(s, cfg, s.make_base(), meta, s.settle_s + min(DEFAULT_TRANSIENT_S, s.duration_s / 4))
+
+
+def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *, duration_s: float | None = None,
+        seed: int | None = None, overrides: dict[str, Any] | None = None, baseline: bool | Mapping[str, Any] = True,
+        progress: Callable[[int, int], None] | None = None, camera_fps: float = 0.0) -> RunResult:
+    """Run a scenario; ``camera_fps`` > 0 also renders the camera's view for the recording (slower).
+
+    ``baseline``: True simulates the hold baseline for ``attenuation_db``; False skips it; a mapping is a baseline
+    computed before by :func:`hold_baseline` for the same scenario, seed, duration and twin overrides (the caller
+    keys it so), used as is."""
+    s = _resolve(scenario, duration_s, seed, overrides)
     twin_o, ctrl_o = _split_overrides(s.overrides)
     cfg = twin_config(s, twin_o)
     base = s.make_base()
@@ -145,11 +181,9 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
     transient = s.settle_s + min(DEFAULT_TRANSIENT_S, s.duration_s / 4)
     metrics.update(compute_metrics(rec.ticks, rec.fine, meta, transient_s=transient))
     metrics["attenuation_db"] = None
-    if baseline and name != "hold" and s.base.get("kind", "still") != "still" and s.experiment is None:
-        hold = Twin(cfg, base, seed=s.seed)
-        hrec = hold.run(HoldController(cfg.model.loop.controller_dt_s), s.duration_s, desired_fn=_truth_desired_fn(s, hold))
-        hm = compute_metrics(hrec.ticks, hrec.fine, meta, transient_s=transient)
-        metrics["los_error_hold_deg"] = hm["los_error_deg"]
-        if hm["los_error_deg"] and metrics["los_error_deg"]:
-            metrics["attenuation_db"] = attenuation_db(hm["los_error_deg"]["rms"], metrics["los_error_deg"]["rms"])
+    if (isinstance(baseline, Mapping) or baseline) and _needs_baseline(s, name):
+        hold_los = dict(baseline) if isinstance(baseline, Mapping) else _hold_los(s, cfg, base, meta, transient)
+        metrics["los_error_hold_deg"] = hold_los
+        if hold_los and metrics["los_error_deg"]:
+            metrics["attenuation_db"] = attenuation_db(hold_los["rms"], metrics["los_error_deg"]["rms"])
     return RunResult(s, name, metrics, rec.ticks, rec.fine, rec.imu, rec.diagnostics, meta, rec.camera_frames)
