@@ -303,6 +303,49 @@ def cmd_reproduce(a: argparse.Namespace) -> int:
     return 0
 
 
+def _check_sweep_flags(a: argparse.Namespace, kind: str) -> Path:
+    """The flags of ``sweep`` / ``tune``; the output folder (default runs/<spec name>/: the same command resumes)."""
+    if a.jobs is not None and a.jobs < 1:
+        raise UserError(f"--jobs {a.jobs}: expected a number of processes >= 1")
+    if getattr(a, "trials", None) is not None and a.trials < 1:
+        raise UserError(f"--trials {a.trials}: expected a number of trials >= 1")
+    if a.ray is not None and not a.ray.strip():
+        raise UserError("--ray '': expected local, auto or a cluster address HOST:PORT")
+    if a.ray is not None:
+        import importlib.util
+        if importlib.util.find_spec("ray") is None:
+            raise UserError(f"--ray {a.ray}: Ray is not installed; pip install 'ptz-twin[ray]'")
+    out = Path(a.out) if a.out else Path("runs") / f"{kind}-{Path(a.spec).stem}"
+    _check_out_dir("--out" if a.out else "the default output folder", out)
+    return out
+
+
+def cmd_sweep(a: argparse.Namespace) -> int:
+    out = _check_sweep_flags(a, "sweep")
+    from twin.sweep.spec import load_sweep
+    from twin.sweep.runner import run_sweep
+    spec = load_sweep(a.spec)
+    report, paths = run_sweep(spec, out, jobs=a.jobs, ray=a.ray, progress=not a.quiet and sys.stderr.isatty())
+    print(f"ptz-twin sweep {a.spec}: {len(report.rows)} runs ({report.ran} run now, {report.reused} from before, "
+          f"{report.baselines_ran} hold baselines)  ->  {out}/")
+    table = paths["summary"].read_text().split("## Configurations")[0]
+    print("\n".join("  " + line for line in table.splitlines() if line.startswith("|")))
+    print(f"results: {paths['results']}  aggregate: {paths['aggregate']}  plots: {out / 'plots'}/")
+    return 0
+
+
+def cmd_tune(a: argparse.Namespace) -> int:
+    out = _check_sweep_flags(a, "tune")
+    from twin.sweep.spec import load_tune
+    from twin.sweep.tune import run_tune
+    spec = load_tune(a.spec)
+    r = run_tune(spec, out, jobs=a.jobs, ray=a.ray, trials=a.trials, progress=not a.quiet and sys.stderr.isatty())
+    print(f"ptz-twin tune {a.spec}: {r.trials_complete} trials ({r.trials_pruned} pruned); best cost "
+          f"{r.best_cost:.4g} (trial {r.best_trial}), hand design {r.hand_cost:.4g}  ->  {out}/")
+    print(f"best parameters: {r.paths['best']}   report: {r.paths['report']}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="ptz-twin", description=__doc__.splitlines()[0])
     p.add_argument("--version", action="version", version=f"ptz-twin {_version()}")
@@ -335,6 +378,20 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--out")
     q.add_argument("--quick", action="store_true", help="shorter runs (for tests)")
     q.set_defaults(func=cmd_reproduce)
+    for name, help_, func in (("sweep", "scenarios x controllers x parameter grid x seeds from a spec (docs/sweeps.md)",
+                                cmd_sweep),
+                               ("tune", "tune controller parameters with Optuna against a declared cost (docs/sweeps.md)",
+                                cmd_tune)):
+        w = sub.add_parser(name, help=help_)
+        w.add_argument("spec", help="the spec file (.toml), e.g. scenarios/sweeps/sea-states.toml")
+        w.add_argument("--jobs", type=int, help="parallel runs (default: all cores; with --ray local: its CPUs)")
+        w.add_argument("--ray", metavar="ADDRESS|auto|local", help="run on Ray: local starts it here, auto or "
+                       "HOST:PORT joins a running cluster (pip install 'ptz-twin[ray]')")
+        w.add_argument("--out", help=f"output folder (default runs/{name}-<spec name>/; the same folder resumes)")
+        if name == "tune":
+            w.add_argument("--trials", type=int, help="total number of trials (default: the spec's trials)")
+        w.add_argument("--quiet", action="store_true", help="no progress bar")
+        w.set_defaults(func=func)
     return p
 
 
