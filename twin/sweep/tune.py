@@ -160,10 +160,17 @@ def _suggest(trial, r) -> Any:
 def _study(spec: TuneSpec, out: Path):
     import optuna
     optuna.logging.set_verbosity(optuna.logging.WARNING)
+    import warnings
     storage = optuna.storages.RDBStorage(f"sqlite:///{(out / 'study.db').resolve()}")
-    sampler = optuna.samplers.TPESampler(seed=spec.sampler_seed, multivariate=True)
-    study = optuna.create_study(study_name=STUDY_NAME, storage=storage, sampler=sampler, direction="minimize",
-                                load_if_exists=True)
+    study = optuna.create_study(study_name=STUDY_NAME, storage=storage, direction="minimize", load_if_exists=True)
+    # a resumed study gets a sampler seed of its own (seed, trials so far): the same seed again would propose the
+    # same random start-up values the first session tried
+    n = len(study.get_trials(deepcopy=False))
+    seed = spec.sampler_seed if n == 0 else int(np.random.SeedSequence([spec.sampler_seed, n]).generate_state(1)[0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)    # multivariate TPE
+        sampler = optuna.samplers.TPESampler(seed=seed, multivariate=True)
+    study = optuna.load_study(study_name=STUDY_NAME, storage=storage, sampler=sampler)
     from optuna.trial import TrialState
     for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
         storage.set_trial_state_values(t._trial_id, TrialState.FAIL)    # interrupted before: not resumed as such
