@@ -320,12 +320,23 @@ def _check_sweep_flags(a: argparse.Namespace, kind: str) -> Path:
     return out
 
 
+def _interrupted(kind: str, a: argparse.Namespace, out: Path) -> int:
+    """Ctrl-C: every file in ``out`` is whole (each is written to a temporary name and renamed); say how to resume."""
+    n = len(list((out / "runs").glob("*.json"))) if (out / "runs").is_dir() else 0
+    print(f"\nptz-twin {kind}: interrupted; {n} finished runs kept in {out}/runs/ (no partial file). The same "
+          f"command resumes: ptz-twin {kind} {a.spec} --out {out}", file=sys.stderr)
+    return 130      # 128 + SIGINT, what a shell reports for an interrupted command
+
+
 def cmd_sweep(a: argparse.Namespace) -> int:
     out = _check_sweep_flags(a, "sweep")
     from twin.sweep.spec import load_sweep
     from twin.sweep.runner import run_sweep
     spec = load_sweep(a.spec)
-    report, paths = run_sweep(spec, out, jobs=a.jobs, ray=a.ray, progress=not a.quiet and sys.stderr.isatty())
+    try:
+        report, paths = run_sweep(spec, out, jobs=a.jobs, ray=a.ray, progress=not a.quiet and sys.stderr.isatty())
+    except KeyboardInterrupt:
+        return _interrupted("sweep", a, out)
     print(f"ptz-twin sweep {a.spec}: {len(report.rows)} runs ({report.ran} run now, {report.reused} from before, "
           f"{report.baselines_ran} hold baselines)  ->  {out}/")
     table = paths["summary"].read_text().split("## Configurations")[0]
@@ -339,7 +350,10 @@ def cmd_tune(a: argparse.Namespace) -> int:
     from twin.sweep.spec import load_tune
     from twin.sweep.tune import run_tune
     spec = load_tune(a.spec)
-    r = run_tune(spec, out, jobs=a.jobs, ray=a.ray, trials=a.trials, progress=not a.quiet and sys.stderr.isatty())
+    try:
+        r = run_tune(spec, out, jobs=a.jobs, ray=a.ray, trials=a.trials, progress=not a.quiet and sys.stderr.isatty())
+    except KeyboardInterrupt:
+        return _interrupted("tune", a, out)
     print(f"ptz-twin tune {a.spec}: {r.trials_complete} trials ({r.trials_pruned} pruned); best cost "
           f"{r.best_cost:.4g} (trial {r.best_trial}), hand design {r.hand_cost:.4g}  ->  {out}/")
     print(f"best parameters: {r.paths['best']}   report: {r.paths['report']}")

@@ -157,6 +157,7 @@ def test_ray_local_gives_the_rows_of_local_processes(swept, tmp_path):
     """The shaker half of the sweep on Ray (num_cpus = 2): the same rows, bit for bit, but the wall time."""
     pytest.importorskip("ray")
     spec = _write_spec(tmp_path, SPEC.replace('["t-shaker.toml", "t-boat.toml"]', '["t-shaker.toml"]'), "ray.toml")
+    # (another folder: the run ids depend on the scenario's content, not its path)
     out = tmp_path / "ray"
     assert main(["sweep", str(spec), "--ray", "local", "--jobs", "2", "--out", str(out), "--quiet"]) == 0
     strip = lambda rows: sorted(({k: v for k, v in r.items() if k not in WALL_COLUMNS} for r in rows), key=_key)  # noqa: E731
@@ -225,3 +226,29 @@ def test_saturated_fraction_closed_form():
     assert saturated_fraction(res) == {"pan": pytest.approx(3 / 6), "tilt": 0.0}
     res.diagnostics = {}
     assert saturated_fraction(res) == {"pan": None, "tilt": None}
+
+
+def test_ctrl_c_leaves_only_whole_files_and_exit_130(tmp_path):
+    """SIGINT to a running sweep (as Ctrl-C sends it): status 130, one message, no temporary or partial file;
+    every file there parses."""
+    import signal
+    import subprocess
+    import sys
+    import time
+    spec = _write_spec(tmp_path)
+    out = tmp_path / "out"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    p = subprocess.Popen([sys.executable, "-m", "twin.cli", "sweep", str(spec), "--jobs", "2", "--out", str(out),
+                          "--quiet"], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    t0 = time.monotonic()
+    while not (out / "baselines").is_dir() or not list((out / "baselines").glob("*.json")):
+        assert p.poll() is None and time.monotonic() - t0 < 120, p.communicate()
+        time.sleep(0.05)
+    os.kill(p.pid, signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130, err
+    assert "interrupted" in err and "resumes" in err and "Traceback" not in err
+    assert not list(out.rglob("*.tmp")) and not (out / "results.parquet").exists()
+    for f in list((out / "runs").glob("*.json")) + list((out / "baselines").glob("*.json")):
+        json.loads(f.read_text())

@@ -14,6 +14,7 @@ running cluster, whose nodes need ptz-twin installed: docs/sweeps.md).
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -50,10 +51,11 @@ class BaselineTask:
     seed: int
     duration_s: float
     twin_overrides: tuple[tuple[str, Any], ...]
+    scenario_digest: str = ""
 
     @property
     def key(self) -> str:
-        return digest({"scenario": self.scenario, "seed": self.seed, "duration_s": self.duration_s,
+        return digest({"scenario": self.scenario_digest or self.scenario, "seed": self.seed, "duration_s": self.duration_s,
                        "overrides": [list(kv) for kv in self.twin_overrides]})
 
 
@@ -67,10 +69,11 @@ class RunTask:
     overrides: tuple[tuple[str, Any], ...] = ()
     config_id: str = ""
     params: tuple[tuple[str, Any], ...] = ()     # the varied keys of this configuration (results' param.* columns)
+    scenario_digest: str = ""                    # of the scenario's content: a moved folder still resumes
 
     @property
     def run_id(self) -> str:
-        h = digest({"scenario": self.scenario, "controller": self.controller, "seed": self.seed,
+        h = digest({"scenario": self.scenario_digest or self.scenario, "controller": self.controller, "seed": self.seed,
                     "duration_s": self.duration_s, "overrides": [list(kv) for kv in self.overrides]}, 10)
         return f"{self.scenario_name}__{self.controller}__s{self.seed}__{h}"
 
@@ -78,7 +81,17 @@ class RunTask:
         if self.controller == "hold":
             return None
         twin_o, _ = split_overrides(dict(self.overrides))
-        return BaselineTask(self.scenario, self.seed, self.duration_s, tuple(sorted(twin_o.items())))
+        return BaselineTask(self.scenario, self.seed, self.duration_s, tuple(sorted(twin_o.items())),
+                            self.scenario_digest)
+
+
+def scenario_digest(s) -> str:
+    """A digest of a scenario's content (its parsed TOML: comments and layout do not count)."""
+    import tomllib
+    try:
+        return digest({"name": s.name, "toml": tomllib.loads(Path(s.source).read_text())})
+    except (OSError, ValueError):
+        return digest({"name": s.name})
 
 
 def make_tasks(scenarios: Iterable[str], controllers: Iterable[str], configs: list[dict[str, Any]],
@@ -93,6 +106,7 @@ def make_tasks(scenarios: Iterable[str], controllers: Iterable[str], configs: li
     out, seen = [], set()
     for sc in scenarios:
         s = load(sc)
+        sdig = scenario_digest(s)
         dur = float(duration_s if duration_s is not None else s.duration_s)
         for c in controllers:
             for cfg in configs:
@@ -101,7 +115,7 @@ def make_tasks(scenarios: Iterable[str], controllers: Iterable[str], configs: li
                 cid = "c" + digest({k: cfg[k] for k in sorted(cfg)}, 8)
                 params = tuple((k, cfg.get(k)) for k in varied)
                 for seed in seeds:
-                    t = RunTask(sc, s.name, c, int(seed), dur, tuple(cfg.items()), cid, params)
+                    t = RunTask(sc, s.name, c, int(seed), dur, tuple(cfg.items()), cid, params, sdig)
                     if t.run_id not in seen:
                         seen.add(t.run_id)
                         out.append(t)
@@ -282,10 +296,21 @@ def make_backend(jobs: int | None = None, ray: str | None = None) -> Backend:
 # ---------------------------------------------------------------------------------------------------------------
 # Files: one per finished run and per baseline, each written to a temporary name and renamed
 
-def atomic_write_text(path: Path, text: str) -> None:
+@contextlib.contextmanager
+def atomic_path(path: Path) -> Iterator[Path]:
+    """A temporary name beside ``path`` to write to; renamed to ``path`` when the block ends, removed if it
+    raises (an interrupt included): ``path`` is either the old file or the whole new one, never a part."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
 
 
 def clean_temporaries(folder: Path) -> None:

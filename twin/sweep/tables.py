@@ -14,19 +14,14 @@ import csv
 import io
 import json
 import math
-import os
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from twin.sweep.runner import ID_COLUMNS
+from twin.sweep.runner import ID_COLUMNS, atomic_path, atomic_write_text
 
 AGG_STATS = ("n", "mean", "median", "p05", "p95", "min", "max")
-
-
-def _tmp(path: Path) -> Path:
-    return path.with_name(f".{path.name}.{os.getpid()}.tmp")
 
 
 def _is_num(v: Any) -> bool:
@@ -76,9 +71,8 @@ def _write_parquet(path: Path, cols: dict[str, list[Any]]) -> None:
             arrays[k] = pa.array(v, type=pa.bool_())
         else:
             arrays[k] = pa.array(v, type=pa.float64())
-    tmp = _tmp(path)
-    pq.write_table(pa.table(arrays), tmp)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        pq.write_table(pa.table(arrays), tmp)
 
 
 def _write_csv(path: Path, cols: dict[str, list[Any]]) -> None:
@@ -88,15 +82,12 @@ def _write_csv(path: Path, cols: dict[str, list[Any]]) -> None:
     n = len(next(iter(cols.values()))) if cols else 0
     for i in range(n):
         w.writerow(["" if c[i] is None else (repr(c[i]) if isinstance(c[i], float) else c[i]) for c in cols.values()])
-    tmp = _tmp(path)
-    tmp.write_text(buf.getvalue())
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        tmp.write_text(buf.getvalue())
 
 
 def write_text(path: Path, text: str) -> None:
-    tmp = _tmp(path)
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    atomic_write_text(path, text)
 
 
 def read_results(path: str | Path) -> list[dict[str, Any]]:
@@ -168,9 +159,8 @@ def write_aggregate(out: Path, rows: Sequence[dict[str, Any]]) -> dict[str, Path
             arrays[k] = pa.array([None if x is None else str(x) for x in v], type=pa.string())
         else:
             arrays[k] = pa.array(v, type=pa.float64())
-    tmp = _tmp(paths["aggregate"])
-    pq.write_table(pa.table(arrays), tmp)
-    os.replace(tmp, paths["aggregate"])
+    with atomic_path(paths["aggregate"]) as tmp:
+        pq.write_table(pa.table(arrays), tmp)
     _write_csv(paths["aggregate_csv"], cols)
     return paths
 
@@ -242,10 +232,9 @@ def write_plots(out: Path, rows: Sequence[dict[str, Any]], metrics: Sequence[str
         fig.suptitle(f"{m}: distribution over seeds per configuration", fontsize=10)
         fig.tight_layout()
         path = folder / f"{m.replace('/', '_')}.png"
-        tmp = _tmp(path)
-        fig.savefig(tmp, dpi=90, format="png")
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=90, format="png")
         plt.close(fig)
-        os.replace(tmp, path)
         written.append(path)
     return written
 

@@ -19,14 +19,13 @@ import csv
 import io
 import json
 import math
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from twin.sweep.runner import atomic_write_text, execute_tasks, make_backend, make_tasks
+from twin.sweep.runner import atomic_path, atomic_write_text, execute_tasks, make_backend, make_tasks
 from twin.sweep.spec import SpecError, TuneSpec, _try_config
 from twin.sweep import tables
 
@@ -309,10 +308,9 @@ def _convergence_plot(path: Path, trials, hand_cost: float | None) -> None:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    fig.savefig(tmp, dpi=90, format="png")
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=90, format="png")
     plt.close(fig)
-    os.replace(tmp, path)
 
 
 def holdout_comparison(rows: list[dict[str, Any]], hand_cid: str, best_cid: str, metrics: list[str]) -> list[dict]:
