@@ -252,3 +252,8 @@ def test_ctrl_c_leaves_only_whole_files_and_exit_130(tmp_path):
     assert not list(out.rglob("*.tmp")) and not (out / "results.parquet").exists()
     for f in list((out / "runs").glob("*.json")) + list((out / "baselines").glob("*.json")):
         json.loads(f.read_text())
+
+
+def test_the_example_sweep_spec_is_valid():
+    spec = load_sweep(Path(__file__).resolve().parents[2] / "scenarios" / "sweeps" / "sea-states.toml")
+    assert len(spec.configurations()) == 2 and len(spec.seeds) == 5

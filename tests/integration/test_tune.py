@@ -42,7 +42,7 @@ sampler_seed = 0
 "controller.tilt_pid.gains.td_s" = {low = 0.0, high = 0.05}
 
 [cost]
-"image_motion_px.tele.rms" = {weight = 1.0, relative = true}
+"image_motion_px.tele.rms" = {weight = 2.0, relative = true}
 "tilt.lost_steps" = 0.01
 "saturated_fraction.tilt" = 2.0
 """
@@ -88,16 +88,16 @@ def test_outputs_and_best_overrides(tuned):
 
 
 def test_costs_are_the_declared_cost_of_the_runs(tuned):
-    """Each trial's cost recomputed from its run file: tele / hand tele + 0.01 lost steps + 2 x saturated fraction."""
+    """Each trial's cost recomputed from its run file: 2 tele / hand tele + 0.01 lost steps + 2 x saturated fraction."""
     runs = [json.loads(p.read_text()) for p in (tuned.out / "runs").glob("*.json")]
     hand = next(r for r in runs if r["seed"] == 10 and r["config_id"] == _config_of(runs, 6.38, 0.01))
     for t in _trials(tuned.out):
         k, td = float(t[KEYS[0]]), float(t[KEYS[1]])
         r = next(r for r in runs if r["seed"] == 10 and r["config_id"] == _config_of(runs, k, td))
-        want = (r["image_motion_px.tele.rms"] / hand["image_motion_px.tele.rms"] + 0.01 * r["tilt.lost_steps"]
+        want = (2.0 * r["image_motion_px.tele.rms"] / hand["image_motion_px.tele.rms"] + 0.01 * r["tilt.lost_steps"]
                 + 2.0 * r["saturated_fraction.tilt"])
         assert float(t["cost"]) == pytest.approx(want, rel=1e-12)
-    assert float(_trials(tuned.out)[0]["cost"]) == pytest.approx(1.0 + 0.01 * hand["tilt.lost_steps"]
+    assert float(_trials(tuned.out)[0]["cost"]) == pytest.approx(2.0 + 0.01 * hand["tilt.lost_steps"]
                                                                 + 2.0 * hand["saturated_fraction.tilt"])
 
 
@@ -153,3 +153,9 @@ def test_bad_tune_spec_is_one_line_exit_2(tmp_path, capsys, change, needle):
 def test_a_log_range_must_be_positive(tmp_path):
     with pytest.raises(SpecError, match=r'params."controller.tilt_pid.gains.k_rad_s_per_rad".low = -1.0'):
         load_tune(_spec(tmp_path, SPEC.replace("low = 2.0, high = 20.0, log = true", "low = -1.0, high = 20.0, log = true")))
+
+
+def test_the_example_tune_spec_is_valid():
+    spec = load_tune(Path(__file__).resolve().parents[2] / "scenarios" / "sweeps" / "tune-thesis-pid.toml")
+    assert spec.scenarios == ("shakespear", "boat-abeam") and spec.holdout_seeds == (0, 1, 2, 3, 4)
+    assert {r.key.split(".")[-1] for r in spec.params} == {"k_rad_s_per_rad", "ti_s", "td_s"}

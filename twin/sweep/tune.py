@@ -303,8 +303,12 @@ def _convergence_plot(path: Path, trials, hand_cost: float | None) -> None:
             ax.plot(pruned, np.full(len(pruned), np.max(v)), "x", color="grey", label="pruned (invalid or unstable)")
     if hand_cost is not None:
         ax.axhline(hand_cost, color="k", ls="--", lw=1, label=f"hand design ({hand_cost:.3g})")
+    costs = [v for _, v in done] + ([hand_cost] if hand_cost is not None else [])
+    log = bool(costs) and min(costs) > 0 and max(costs) / min(costs) > 20
+    if log:       # a few trials that lose steps cost 100x the rest: a log axis keeps the convergence readable
+        ax.set_yscale("log")
     ax.set_xlabel("trial")
-    ax.set_ylabel("cost (tuning seeds)")
+    ax.set_ylabel("cost (tuning seeds)" + (", log scale" if log else ""))
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
