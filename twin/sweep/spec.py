@@ -236,10 +236,11 @@ def _try_config(path: Path, scenario: str, controller: str, overrides: dict[str,
     """The overrides build this scenario's twin and controller (before anything runs): unknown keys, wrong types
     and values the dataclasses refuse are errors naming the file and the table."""
     from scenarios.loader import load
-    from twin.run import _split_overrides, make_controller, twin_config
+    from twin.run import make_controller, twin_config
     s = load(scenario)
     merged = {**s.overrides, **overrides}
-    twin_o, ctrl_o = _split_overrides(merged)
+    twin_o = {k: v for k, v in merged.items() if not k.startswith("controller.")}
+    ctrl_o = {k[len("controller."):]: v for k, v in merged.items() if k.startswith("controller.")}
     try:
         cfg = twin_config(s, twin_o)
         if controller != "oracle":           # the oracle reads the twin's truth: it is built inside a run only
