@@ -15,7 +15,7 @@ import math
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
@@ -175,15 +175,45 @@ def setup_twin(s: Scenario) -> TwinSetup:
     return TwinSetup(s, cfg, base, twin, desired, ctrl_o)
 
 
+def _needs_baseline(s: Scenario, controller_name: str) -> bool:
+    return controller_name != "hold" and s.base.get("kind", "still") != "still" and s.experiment is None
+
+
+def _hold_los(s: Scenario, cfg: TwinConfig, base: Any, meta: dict[str, Any], transient_s: float) -> dict | None:
+    """``los_error_deg`` of the camera held still (motors at rest) on the same base motion, seed and twin."""
+    hold = Twin(cfg, base, seed=s.seed)
+    hrec = hold.run(HoldController(cfg.model.loop.controller_dt_s), s.duration_s, desired_fn=_truth_desired_fn(s, hold))
+    return compute_metrics(hrec.ticks, hrec.fine, meta, transient_s=transient_s)["los_error_deg"]
+
+
+def hold_baseline(scenario: Scenario | str | Path, *, duration_s: float | None = None, seed: int | None = None,
+                  overrides: dict[str, Any] | None = None) -> dict | None:
+    """The hold baseline of :func:`run`'s ``attenuation_db`` (its ``los_error_hold_deg``), computed alone so that
+    a batch computes it once per (scenario, seed, duration, twin overrides) and hands it to every run there as
+    ``run(..., baseline=that)``. It does not depend on the controller: ``controller.*`` overrides are ignored.
+    None where :func:`run` computes no baseline (a still base, an experiment)."""
+    s = resolve_scenario(scenario, duration_s=duration_s, seed=seed, overrides=overrides)
+    if not _needs_baseline(s, ""):
+        return None
+    twin_o, _ = _split_overrides(s.overrides)
+    cfg = twin_config(s, twin_o)
+    meta = {"scenario": s.name, "seed": s.seed, "duration_s": s.duration_s, "experiment": None}
+    return _hold_los(s, cfg, s.make_base(), meta, s.settle_s + min(DEFAULT_TRANSIENT_S, s.duration_s / 4))
+
+
 def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *, duration_s: float | None = None,
-        seed: int | None = None, overrides: dict[str, Any] | None = None, baseline: bool = True,
+        seed: int | None = None, overrides: dict[str, Any] | None = None, baseline: bool | Mapping[str, Any] = True,
         progress: Callable[[int, int], None] | None = None, camera_fps: float = 0.0,
         camera_size: tuple[int, int] | None = None, video: bool = False, eis: Any = None) -> RunResult:
     """Run a scenario; ``camera_fps`` > 0 also renders the camera's tele and wide view (``camera_size`` W x H px,
     default 320 x 240) for the recording (slower). ``video=True`` renders at the video rate and size
     (twin/outputs/video.py: 30 fps, 480 x 270 unless given) for this run *and* the hold baseline (same seed), so
     that ``write`` can compose the side-by-side video.mp4. ``eis``: the MCPU's electronic image stabilization
-    (:func:`eis_settings`; None: the scenario's [eis] table)."""
+    (:func:`eis_settings`; None: the scenario's [eis] table).
+
+    ``baseline``: True simulates the hold baseline for ``attenuation_db``; False skips it; a mapping is a baseline
+    computed before by :func:`hold_baseline` for the same scenario, seed, duration and twin overrides (the caller
+    keys it so), used as is."""
     s = resolve_scenario(scenario, duration_s=duration_s, seed=seed, overrides=overrides)
     eis_cfg = eis_settings(s, eis, {k[len("eis."):]: v for k, v in s.overrides.items() if k.startswith("eis.")})
     ts = setup_twin(s)
@@ -231,16 +261,18 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
                                            hfov_tele_rad=eis_cfg.hfov_tele_rad, transient_s=transient))
     metrics["attenuation_db"] = None
     hrec = rec if video and name == "hold" else None
-    want_hold = baseline and name != "hold" and s.base.get("kind", "still") != "still" and s.experiment is None
-    if want_hold or (video and hrec is None):
+    want_hold = (isinstance(baseline, Mapping) or bool(baseline)) and _needs_baseline(s, name)
+    given = dict(baseline) if isinstance(baseline, Mapping) else None
+    if (want_hold and given is None) or (video and hrec is None):
         hold = Twin(cfg, base, seed=s.seed)
         hrec = hold.run(HoldController(cfg.model.loop.controller_dt_s), s.duration_s, desired_fn=_truth_desired_fn(s, hold),
                         **(cam_kw if video else {}))
     if want_hold:
-        hm = compute_metrics(hrec.ticks, hrec.fine, meta, transient_s=transient)
-        metrics["los_error_hold_deg"] = hm["los_error_deg"]
-        if hm["los_error_deg"] and metrics["los_error_deg"]:
-            metrics["attenuation_db"] = attenuation_db(hm["los_error_deg"]["rms"], metrics["los_error_deg"]["rms"])
+        hold_los = given if given is not None else compute_metrics(hrec.ticks, hrec.fine, meta,
+                                                                   transient_s=transient)["los_error_deg"]
+        metrics["los_error_hold_deg"] = hold_los
+        if hold_los and metrics["los_error_deg"]:
+            metrics["attenuation_db"] = attenuation_db(hold_los["rms"], metrics["los_error_deg"]["rms"])
     result = RunResult(s, name, metrics, rec.ticks, rec.fine, rec.imu, rec.diagnostics, meta, rec.camera_frames,
                        eis=rec.eis)
     if video:
