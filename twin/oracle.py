@@ -7,14 +7,15 @@ planned exactly from the state it will have when this command arrives (t_i + L, 
 the joint angle the desired optical axis needs when the *next* command arrives (t_i + T + L): a model inversion of
 the S-ramp over one command interval, solved by bracketing (scipy.optimize.brentq) on the target velocity.
 
-Joint angles from the desired optical axis in the chassis frame (camera = chassis · Rz(pan) · Ry(tilt), the
-gimbal of models/q6155e/gimbal.xml): pan = atan2(d_y, d_x), tilt = atan2(-d_z, hypot(d_x, d_y)), pan unwrapped
-to the nearest turn of the current pan, tilt kept 1 deg inside the stops (eq. 3.2; clamping exactly at the +20 deg
+Joint angles from the desired optical axis in the true chassis frame (camera = chassis · Rz(pan) · Ry(tilt), the
+gimbal of models/q6155e/gimbal.xml), with the same pointing strategy as ``predictive`` so that the two differ only
+in what they know: the pan goal of controllers/pointing/pan_goal.py (pan* = atan2(d_y, d_x); near the pan axis a
+trajectory within 0.75 of the pan AMAX; in the keyhole pan holds), then the tilt for the pan the chip will be at
+(controllers/pointing/axis.py tilt_for_pan), 0.5 deg inside the stops (eq. 3.2; clamping exactly at the +20 deg
 stop loses steps, README). The belt's deflection and any slip are taken out with the current difference between
-the true joint angle and the ramp's position.
-
-Keyhole: near tilt -90 deg the required pan rate grows without bound; the oracle limits nothing and lets the ramp's
-VMAX/AMAX decide (it is the reference of what the drive allows, not a strategy).
+the true joint angle and the ramp's position. Without that strategy (pan* and tilt* as such) the oracle kept
+2.5 dB on boat-nadir and 17.9 dB on boat-look-down (seeds 0-4, 60 s): near the pan axis pan* asks for more than
+the chip can do, and an unreachable goal makes the inversion overshoot.
 """
 from __future__ import annotations
 
@@ -27,12 +28,15 @@ from controllers.core.interface import Command
 from controllers.core.units import DEG
 from controllers.registry import ControllerContext, UnknownControllerError, register
 from controllers.models.ramp_inversion import RampModel, invert_interval, max_rate_step
+from controllers.pointing.axis import tilt_for_pan
+from controllers.pointing.pan_goal import PanGoal, PanGoalSettings
 from twin.plant import frames
 
 #: a target whose best landing misses by more than this is flagged unreachable [rad] (assumption: 0.05 deg).
 UNREACHABLE_RAD = 0.05 * DEG
-#: margin inside the tilt stops for the oracle's targets [rad] (assumption: 1 deg, the README's lost-step lesson).
-TILT_MARGIN_RAD = 1.0 * DEG
+#: margin inside the tilt stops for the oracle's targets [rad] (assumption: 0.5 deg as predictive's: clamping exactly at
+#: the +20 deg stop loses steps, README).
+TILT_MARGIN_RAD = 0.5 * DEG
 
 
 @dataclass(frozen=True)
@@ -57,7 +61,7 @@ class PreviewOracle:
     name = "oracle"
     mcu = None
     signals = ("pan_ref_rad", "tilt_ref_rad", "pan_target_rad", "tilt_target_rad", "pan_unreachable",
-               "tilt_unreachable")
+               "tilt_unreachable", "in_keyhole")
 
     def __init__(self, truth: OracleTruth, period_s: float):
         self.truth, self.period_s = truth, float(period_s)
@@ -67,51 +71,68 @@ class PreviewOracle:
         self._angle0 = {"pan": tw.config.initial_pan_rad, "tilt": tw.config.initial_tilt_rad}
         T = tw.n_tick * tw.h
         self._dv_max = {a: max_rate_step(tw.drives[a].ramp.limits, 0.5 * T) for a in ("pan", "tilt")}
+        lim = tw.drives["pan"].ramp.limits
+        self._pan_goal = PanGoal(PanGoalSettings(), T, min(lim.amax_rad_s2, lim.dmax_rad_s2), lim.vmax_rad_s)
 
     def reset(self, seed: int | None = None) -> None:
-        pass
+        self._pan_goal.reset()
 
-    def _required(self, t_s: float, pan_now: float) -> tuple[float, float]:
+    def _axis_chassis(self, t_s: float) -> np.ndarray:
+        """The desired optical axis in the true chassis frame at t_s."""
         tr = self.truth
         m = tr.base_trajectory.sample(np.array([t_s]))
-        R_c = frames.R_ned_from_frd_from_euler(np.asarray(m.euler_rad).reshape(1, 3))
-        R_d = frames.R_ned_from_frd_from_euler(np.asarray(tr.desired_fn(t_s), dtype=float).reshape(1, 3))
-        pan, tilt = joint_angles_for_axis(R_c, R_d[:, :, 0])
-        pan = float(pan[0]) + 2 * math.pi * round((pan_now - float(pan[0])) / (2 * math.pi))
-        return pan, float(tilt[0])
+        R_c = frames.R_ned_from_frd_from_euler(np.asarray(m.euler_rad).reshape(1, 3))[0]
+        R_d = frames.R_ned_from_frd_from_euler(np.asarray(tr.desired_fn(t_s), dtype=float).reshape(1, 3))[0]
+        return R_c.T @ R_d[:, 0]
 
     def step(self, imu, encoders, t_s: float) -> Command:
         tw = self.truth.twin
         h, n_tick, n_lat = tw.h, tw.n_tick, tw.schedule.n_latency
         s0 = tw.step_index
-        q = tw.d.qpos
+        q, qd = tw.d.qpos, tw.d.qvel
         joint = {"pan": float(q[tw.qadr["pan"]]), "tilt": float(q[tw.qadr["tilt"]])}
         t_b = (s0 + n_tick + n_lat) * h
-        ref = dict(zip(("pan", "tilt"), self._required(t_b, joint["pan"])))
         dt = 1e-3                                                 # required joint rates at t_b (central difference)
-        p1, t1 = self._required(t_b + dt, joint["pan"])
-        p0, t0 = self._required(t_b - dt, joint["pan"])
-        rate = {"pan": (p1 - p0) / (2 * dt), "tilt": (t1 - t0) / (2 * dt)}
-        ref_tilt = min(max(ref["tilt"], self._tilt_lim[0]), self._tilt_lim[1])
-        diag = {"pan_ref_rad": ref["pan"], "tilt_ref_rad": ref_tilt, "tilt_unreachable": float(ref_tilt != ref["tilt"]),
-                "pan_unreachable": 0.0}
-        ref["tilt"] = ref_tilt
-        out = {}
+        d = {k: self._axis_chassis(t_b + k * dt) for k in (-1, 0, 1)}
+        pan_rate_now = float(qd[tw.vadr["pan"]])
+        pan_goal, pan_rate = self._pan_goal.step(d[-1], d[0], d[1], dt, joint["pan"] + pan_rate_now * (t_b - s0 * h),
+                                                 pan_rate_now)
+        lo, hi = self._tilt_lim
+        tilt_star = math.atan2(-d[0][2], math.hypot(d[0][0], d[0][1]))
+        diag = {"pan_ref_rad": pan_goal, "tilt_unreachable": float(not lo <= tilt_star <= hi), "pan_unreachable": 0.0,
+                "in_keyhole": float(self._pan_goal.in_keyhole)}
+        out, st, offset = {}, {}, {}
         for axis in ("pan", "tilt"):
             dr = tw.drives[axis]
-            st = RampModel.from_generator(dr.ramp)
+            m = RampModel.from_generator(dr.ramp)
             for arrival, target in dr._pending:                  # commands already on their way
                 if arrival > s0 + n_lat:
                     break
-                st.advance_until((arrival - s0) * h)
-                st.set_target(target)
-            st.advance_until(n_lat * h)
-            offset = joint[axis] - (dr.ramp.x + self._angle0[axis])   # belt deflection + slip, as now
-            x_goal = ref[axis] - self._angle0[axis] - offset
-            v, ok = invert_interval(st, x_goal, rate[axis], n_tick * h, self._dv_max[axis], UNREACHABLE_RAD)
-            diag[f"{axis}_unreachable"] = 0.0 if ok else 1.0
-            out[axis] = v
-            diag[f"{axis}_target_rad"] = x_goal
+                m.advance_until((arrival - s0) * h)
+                m.set_target(target)
+            m.advance_until(n_lat * h)
+            st[axis] = m
+            offset[axis] = joint[axis] - (dr.ramp.x + self._angle0[axis])   # belt deflection + slip, as now
+        # pan first, then tilt for the pan the chip will be at when the next command arrives (axis.tilt_for_pan)
+        T = n_tick * h
+        goals = {"pan": (pan_goal, pan_rate)}
+        v, ok = invert_interval(st["pan"], pan_goal - self._angle0["pan"] - offset["pan"], pan_rate, T,
+                                self._dv_max["pan"], UNREACHABLE_RAD)
+        out["pan"] = v
+        diag["pan_unreachable"] = 0.0 if ok else 1.0
+        x_b, v_b = st["pan"].state_after(v, T)
+        pan_b = x_b + self._angle0["pan"] + offset["pan"]
+        tb = tilt_for_pan(d[0], pan_b, lo, hi)
+        t_rate = (tilt_for_pan(d[1], pan_b + v_b * dt, lo, hi) - tilt_for_pan(d[-1], pan_b - v_b * dt, lo, hi)) / (2 * dt)
+        goals["tilt"] = (tb, t_rate)
+        diag["tilt_ref_rad"] = tb
+        v, ok = invert_interval(st["tilt"], tb - self._angle0["tilt"] - offset["tilt"], t_rate, T,
+                                self._dv_max["tilt"], UNREACHABLE_RAD)
+        out["tilt"] = v
+        if not ok:
+            diag["tilt_unreachable"] = 1.0
+        for axis in ("pan", "tilt"):
+            diag[f"{axis}_target_rad"] = goals[axis][0] - self._angle0[axis] - offset[axis]
         return Command(out["pan"], out["tilt"], diag)
 
 

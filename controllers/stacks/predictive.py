@@ -46,6 +46,7 @@ from controllers.estimation.attitude import AttitudeEstimator, EstimatorSettings
 from controllers.estimation.quaternion import QuaternionAttitude, QuaternionSettings
 from controllers.eis.eis import MidRanging, MidRangingSettings
 from controllers.pointing.axis import tilt_for_pan
+from controllers.pointing.pan_goal import PanGoal, PanGoalSettings
 from controllers.pointing.reference import PanUnwrapper
 from controllers.models.ramp_inversion import RampModel, invert_interval, max_rate_step
 from controllers.registry import ControllerContext, UnknownControllerError, register
@@ -230,8 +231,10 @@ class PredictiveStack:
         self.offset = {"pan": 0.0, "tilt": 0.0}
         self._pan = PanUnwrapper()
         self.in_keyhole = False
-        self._pan_hold: float | None = None          # the pan held while the axis is in the keyhole
-        self._pan_traj: tuple[float, float] | None = None
+        p = c.predictive
+        self._pan_goal = PanGoal(PanGoalSettings(p.keyhole_half_angle_rad, p.keyhole_hysteresis_rad,
+                                                 p.pan_accel_fraction, p.pan_rate_limit_rad_s, p.pan_filter_cone_rad),
+                                 c.period_s, min(lim["pan"].amax_rad_s2, lim["pan"].dmax_rad_s2), lim["pan"].vmax_rad_s)
         self._mr = MidRanging(c.mid_ranging_settings, c.period_s)
         R = R_body_from_ned(c.desired_roll_rad, c.desired_pitch_rad, c.desired_yaw_rad).T
         self.axis_des_ned = R[:, 0]
@@ -262,34 +265,6 @@ class PredictiveStack:
             m.set_target(vp if axis == "pan" else vt)
         m.advance_until(t)
         return m.x
-
-    def _pan_trajectory(self, goal: float, goal_rate: float, x0: float, v0: float,
-                        beta_pole_rad: float) -> tuple[float, float]:
-        """One tick of a rate- and acceleration-limited pan trajectory that tracks pan* (position and rate at t_b):
-        near the pan axis pan* turns faster than the drive can, and a goal the ramp cannot reach makes the
-        inversion overshoot; tilt carries the axis for the pan this trajectory is at (tilt_for_pan)."""
-        c, p = self.config, self.config.predictive
-        lim = c.drive_limits["pan"]
-        dt = c.period_s
-        a = p.pan_accel_fraction * min(lim.amax_rad_s2, lim.dmax_rad_s2)
-        vmax = min(p.pan_rate_limit_rad_s, lim.vmax_rad_s)
-        if self._pan_traj is None:
-            self._pan_traj = (x0, v0)
-        x, v = self._pan_traj
-        if (beta_pole_rad > p.pan_filter_cone_rad and abs(goal_rate - v) <= a * dt
-                and abs(goal - (x + 0.5 * (v + goal_rate) * dt)) <= a * dt * dt):
-            self._pan_traj = (goal, goal_rate)           # well-conditioned and trackable: pan* itself
-            return goal, goal_rate
-        x_next = x + v * dt
-        e = goal - x_next
-        ae = abs(e)
-        v_brake = a * dt * (math.sqrt(0.25 + 2.0 * ae / (a * dt * dt)) - 0.5)
-        v_des = goal_rate + math.copysign(min(ae / dt, v_brake), e)
-        v_new = min(max(v_des, v - a * dt), v + a * dt)
-        v_new = min(max(v_new, -vmax), vmax)
-        x_new = x + 0.5 * (v + v_new) * dt
-        self._pan_traj = (x_new, v_new)
-        return x_new, v_new
 
     def step(self, imu: ImuChunk, encoders: EncoderReading, t_s: float) -> Command:
         c, p = self.config, self.config.predictive
@@ -367,25 +342,9 @@ class PredictiveStack:
         # it + hysteresis: controllers/pointing/axis.py), where pan* turns arbitrarily fast and pan holds instead.
         t_a, t_b, dt = t_s + c.latency_s, t_s + c.period_s + c.latency_s, 1e-3
         d_b = axis_c(t_b)
-        beta_pole = math.atan2(math.hypot(d_b[0], d_b[1]), abs(d_b[2]))
-        edge = p.keyhole_half_angle_rad + (p.keyhole_hysteresis_rad if self.in_keyhole else 0.0)
-        self.in_keyhole = beta_pole < edge
-        if self.in_keyhole:
-            if self._pan_hold is None:
-                self._pan_hold = q["pan"] + qd["pan"] * (t_b - t_s)
-            pan_goal, pan_rate = self._pan_hold, 0.0
-            self._pan_traj = None
-        else:
-            self._pan_hold = None
-            pans = []
-            for tt in (t_b - dt, t_b, t_b + dt):
-                d = axis_c(tt)
-                pw = math.atan2(d[1], d[0])
-                pans.append(pw + 2 * math.pi * round((q["pan"] - pw) / (2 * math.pi)))
-            pan_goal, pan_rate = pans[1] + mr[0], (pans[2] - pans[0]) / (2 * dt)
-            if p.pan_accel_fraction > 0:
-                pan_goal, pan_rate = self._pan_trajectory(pan_goal, pan_rate, q["pan"] + qd["pan"] * (t_b - t_s),
-                                                          qd["pan"], beta_pole)
+        pan_goal, pan_rate = self._pan_goal.step(axis_c(t_b - dt), d_b, axis_c(t_b + dt), dt,
+                                                 q["pan"] + qd["pan"] * (t_b - t_s), qd["pan"], offset_rad=mr[0])
+        self.in_keyhole = self._pan_goal.in_keyhole
         # 5. the ramp inversion from the chips' state when this command arrives (their pending targets applied);
         # then tilt carries the axis for the pan the chip will *be at* (the tilt on the reachable arc closest to the
         # axis: axis.tilt_for_pan), so a pan that lags (or holds in the keyhole) costs at most the axis' angle from
