@@ -35,6 +35,10 @@ A scenario is declared in one file; the built-in ones sit beside this module, an
     "model.gimbal.camera_com_offset_m" = [0.01, 0.0, 0.0]
     "controller.estimator.kind" = "complementary"
 
+    [calibration]                  # optional: the still base before the scenario for a controller's power-on
+    still_s = 30.0                 # self-calibration (default: as long as the controller asks; 0 = none, it then
+                                   # calibrates on the scenario's own start; twin/run.py)
+
 Unknown keys anywhere are errors that name the key and list the allowed ones.
 
 Seeds: the scenario's ``seed`` (the CLI's ``--seed``/``--seeds``) draws the sea's waves (the boat's stream
@@ -56,7 +60,7 @@ from controllers.core.validation import ParameterError
 
 SCENARIO_DIR = Path(__file__).resolve().parent
 _TOP = {"description", "duration_s", "seed", "controller", "base", "mount", "desired", "initial", "experiment",
-        "overrides"}
+        "overrides", "calibration"}
 
 
 class ScenarioError(ParameterError):
@@ -78,6 +82,7 @@ class Scenario:
     experiment: Experiment | None = None
     overrides: dict[str, Any] = field(default_factory=dict)
     source: str = ""
+    calibration_still_s: float | None = None
 
     def make_base(self, seed: int | None = None):
         """The base trajectory, its random sources drawn under ``seed`` (default: the scenario's seed; a ``seed``
@@ -153,10 +158,19 @@ def parse(data: dict[str, Any], name: str, source: str = "") -> Scenario:
         raise ScenarioError(f"{name}: [overrides] must be a table of \"dotted.key\" = value")
     from controllers.core.overrides import flatten
     controller = data.get("controller", "pid-joint" if exp is not None else "thesis")
+    cal = data.get("calibration", {})
+    if not isinstance(cal, dict):
+        raise ScenarioError(f"{name}: [calibration] must be a table")
+    _check_keys(f"{name}: [calibration]", cal, {"still_s"})
+    cal_still = None
+    if "still_s" in cal:
+        cal_still = _num(f"{name}: [calibration] still_s", cal["still_s"])
+        if not 0.0 <= cal_still <= 3600.0:
+            raise ScenarioError(f"{name}: [calibration] still_s = {cal_still} is not allowed; expected 0 ... 3600 s")
     return Scenario(name=name, description=str(data.get("description", "")), duration_s=duration, seed=seed,
                     controller=str(controller), base=base, lever_arm_frd_m=tuple(_num("lever", x) for x in lever),
                     desired_euler_rad=des, initial_pan_rad=pan0, initial_tilt_rad=tilt0, experiment=exp,
-                    overrides=flatten(overrides), source=source)
+                    overrides=flatten(overrides), source=source, calibration_still_s=cal_still)
 
 
 def builtin_names() -> list[str]:

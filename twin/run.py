@@ -7,6 +7,12 @@
 
 ``controller`` is a registered name (:func:`controllers`, controllers/registry.py) or any object with the ``controllers.core.interface.Controller``
 method ``step(imu, encoders, t_s) -> Command``.
+
+Power-on calibration: a controller with a ``power_on_still_s`` > 0 (the predictive stack's self-calibration,
+controllers/calibration/) gets a still base for that long *before* the scenario: the base's motion is shifted by it
+(:class:`StillFirst`; the scenario's ``[calibration] still_s`` overrides the length, 0 = none: the controller then
+calibrates on whatever the base does), the run lasts that much longer, and the statistics window starts after it.
+``metrics["calibration"]`` holds the controller's ``calibration_report()`` and ``still_s``.
 """
 from __future__ import annotations
 
@@ -22,6 +28,7 @@ import numpy as np
 from controllers.core.interface import HoldController
 from controllers.registry import ControllerContext, make, registry
 from scenarios.loader import Scenario, load
+from scenarios.motion.base import BaseMotion, BaseTrajectory
 from twin.evaluation.metrics import DEFAULT_TRANSIENT_S, attenuation_db, compute_metrics
 from twin.plant.model import ModelConfig, MountParams
 from controllers.core.overrides import OverrideError, apply_overrides
@@ -92,6 +99,39 @@ def make_controller(name: str, s: Scenario, overrides: dict[str, Any], desired_f
     return make(name, ctx, overrides)
 
 
+class StillFirst(BaseTrajectory):
+    """``inner`` delayed by ``still_s``: at rest in inner's pose at t = 0 until ``still_s``, then inner's motion
+    from its start (the built-in bases all start at rest: a still start, a fade-in, a robot arm's dwell)."""
+
+    def __init__(self, inner: BaseTrajectory, still_s: float):
+        self.inner, self.still_s = inner, float(still_s)
+        self.name = inner.name
+
+    @property
+    def settle_s(self) -> float:
+        return self.still_s + float(getattr(self.inner, "settle_s", 0.0))
+
+    @property
+    def duration_s(self) -> float | None:
+        d = self.inner.duration_s
+        return None if d is None else d + self.still_s
+
+    def describe(self) -> dict[str, Any]:
+        return {**self.inner.describe(), "power_on_still_s": self.still_s}
+
+    def mean_motion(self, t_s) -> BaseMotion:
+        return self.inner.mean_motion(np.asarray(t_s, dtype=float) - self.still_s)
+
+    def sample(self, t_s) -> BaseMotion:
+        t = np.atleast_1d(np.asarray(t_s, dtype=float))
+        m = self.inner.sample(np.maximum(t - self.still_s, 0.0))
+        before = (t < self.still_s)[:, None]
+        z = np.zeros_like(m.vel_ned_m_s)
+        return BaseMotion(t, m.pos_ned_m, np.where(before, z, m.vel_ned_m_s), np.where(before, z, m.acc_ned_m_s2),
+                          m.euler_rad, np.where(before, z, m.euler_rate_rad_s),
+                          np.where(before, z, m.euler_acc_rad_s2))
+
+
 def _truth_desired_fn(s: Scenario, twin: Twin) -> Callable[[float], tuple[float, float, float]]:
     """Desired camera attitude in NED for the LOS truth. Yaw is relative to the camera's heading at start-up,
     exactly as the thesis' estimator defines it (eq. 4.29 starts at 0)."""
@@ -131,6 +171,18 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
                             f"only; configure your {type(controller).__name__} object directly")
     else:
         ctrl = controller
+    need_s = float(getattr(ctrl, "power_on_still_s", 0.0) or 0.0)
+    pre_s = need_s if s.calibration_still_s is None else s.calibration_still_s
+    if need_s > 0.0 and pre_s > 0.0 and s.experiment is None:      # the still phase before the scenario
+        base = StillFirst(base, pre_s)
+        s = replace(s, duration_s=s.duration_s + pre_s)
+        twin = Twin(cfg, base, seed=s.seed)
+        desired = _truth_desired_fn(s, twin)
+        if controller is None or isinstance(controller, str):
+            ctrl = make_controller(name, s, ctrl_o, None, period_s=cfg.model.loop.controller_dt_s,
+                                   truth=OracleTruth(twin, base, desired), drive=cfg.model.drive)
+    else:
+        pre_s = 0.0
     meta = {"scenario": s.name, "seed": s.seed, "duration_s": s.duration_s, "controller": name,
             "experiment": s.experiment.meta() if s.experiment else None, "base": base.describe()}
     t0 = time.perf_counter()
@@ -142,8 +194,11 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
     metrics = {"scenario": s.name, "seed": s.seed, "duration_s": s.duration_s, "controller": name,
                "wall_s": wall, "realtime_factor": s.duration_s / wall if wall > 0 else None,
                "placement": rec.placement}
-    transient = s.settle_s + min(DEFAULT_TRANSIENT_S, s.duration_s / 4)
+    transient = pre_s + s.settle_s + min(DEFAULT_TRANSIENT_S, (s.duration_s - pre_s) / 4)
     metrics.update(compute_metrics(rec.ticks, rec.fine, meta, transient_s=transient))
+    if need_s > 0.0 or callable(getattr(ctrl, "calibration_report", None)):
+        report = ctrl.calibration_report() if callable(getattr(ctrl, "calibration_report", None)) else None
+        metrics["calibration"] = {**(report or {}), "still_s": pre_s}
     metrics["attenuation_db"] = None
     if baseline and name != "hold" and s.base.get("kind", "still") != "still" and s.experiment is None:
         hold = Twin(cfg, base, seed=s.seed)

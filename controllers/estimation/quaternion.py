@@ -305,6 +305,7 @@ class QuaternionAttitude:
             self.q = quat_from_R(R)
             self._initialized = True
         self.bias = [0.0, 0.0, 0.0]  # FRD body
+        self.accel_correction = None  # power-on self-calibration (start_calibrated), cleared at power-on
         self.calibrating = s.calibration.calibration_s > 0.0
         self.calibration_still = not self.calibrating
         self._cal = _StillCalibration(s.calibration)
@@ -319,6 +320,26 @@ class QuaternionAttitude:
         self._omega_prev: tuple[float, float, float] | None = None
         self._alpha = [0.0, 0.0, 0.0]
         self._last_down = (0.0, 0.0, 1.0)
+
+    def start_calibrated(self, R_ned_body: np.ndarray, gyro_bias_sensor_rad_s, accel_correction=None) -> None:
+        """Start from a power-on self-calibration (controllers/calibration/sweep.py) instead of the still window:
+        the attitude ``R_ned_body`` (camera FRD -> NED), the gyro bias (sensor frame, clamped to the ZRO
+        tolerance) and ``accel_correction`` (an object with ``apply((N, 3)) -> (N, 3)``, e.g.
+        controllers.calibration.solver.AccelCorrection: f = M^-1 (a - b)), applied to every later accelerometer
+        sample before the filter uses it (the saturation test stays on the raw register values)."""
+        bias = np.asarray(gyro_bias_sensor_rad_s, dtype=float)
+        if bias.shape != (3,) or not np.all(np.isfinite(bias)):
+            raise bad("QuaternionAttitude.start_calibrated", "gyro_bias_sensor_rad_s", gyro_bias_sensor_rad_s,
+                      "3 finite rates [rad/s] (sensor frame)")
+        if accel_correction is not None and not callable(getattr(accel_correction, "apply", None)):
+            raise bad("QuaternionAttitude.start_calibrated", "accel_correction", accel_correction,
+                      "None or an object with apply(accel (N, 3)) -> (N, 3)")
+        self.reset(R_ned_body)
+        lim = self.settings.max_bias_rad_s
+        bx, by, bz = (min(max(float(v), -lim), lim) for v in (bias[2], bias[1], -bias[0]))  # sensor -> FRD
+        self.bias = [bx, by, bz]
+        self.calibrating, self.calibration_still = False, True
+        self.accel_correction = accel_correction
 
     @property
     def ready(self) -> bool:
@@ -369,6 +390,8 @@ class QuaternionAttitude:
         a = np.asarray(imu.accel_m_s2, dtype=float)
         with np.errstate(invalid="ignore"):
             ok = (np.abs(g) < self._g_lim).all(axis=1) & (np.abs(a) < self._a_lim).all(axis=1) & np.isfinite(t)
+        if self.accel_correction is not None:
+            a = self.accel_correction.apply(a)
         a_base = (0.0, 0.0, 0.0)
         if base is not None:
             a_base = base.accel_m_s2()

@@ -17,6 +17,12 @@ Every MCPU tick (``period_s``, 20 Hz like the thesis):
      velocity target that makes the modelled ramp land there (controllers/models/ramp_inversion.py, the same
      stability-bounded inversion as the oracle's, twin/oracle.py).
 Until the estimator has calibrated (the still start) it holds the camera still, like the thesis' stack.
+Power-on self-calibration (``calibration``, on by default with the quaternion estimator;
+controllers/calibration/sweep.py, docs/calibration.md): before stabilizing, with the base still for
+``power_on_still_s``, the stack drives the gimbal through a sweep of poses on its chip models, fits the
+accelerometer's offset, sensitivity and cross-axis terms and the base's tilt to the pose means (the encoders as the
+known rotations), averages the gyro's bias, and starts the quaternion filter from that attitude with the corrected
+accelerometer (:meth:`PredictiveStack._calibration_step`, :meth:`PredictiveStack.calibration_report`).
 Not yet: an MCU part (a 100 Hz inversion was tried: the soft falling bows allow only tiny rate steps per 10 ms and
 it limit-cycled), positioning mode, and a keyhole strategy near tilt -90 deg (pan from atan2 can turn fast there;
 controllers/pointing/axis.py has one).
@@ -29,6 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from controllers.calibration.sweep import PowerOnCalibration, SweepSettings, move_target
 from controllers.core.interface import Command, EncoderReading, ImuChunk
 from controllers.core.overrides import apply_overrides
 from controllers.core.rotations import R_body_from_ned
@@ -92,7 +99,9 @@ class PredictiveStackConfig:
     instability, docs/sources.md sec. 2).
     desired_*: desired camera attitude in NED [rad] (yaw relative to the start heading, as the thesis').
     period_s: the MCPU tick [s]. latency_s: the I2C latency to the MCU [s]. tilt limits [rad] (eq. 3.2).
-    drive_limits: the TMC4361A registers per axis (from the twin's model.drive, ControllerContext)."""
+    drive_limits: the TMC4361A registers per axis (from the twin's model.drive, ControllerContext).
+    calibration: the power-on self-calibration (controllers/calibration/sweep.py SweepSettings; ``enabled =
+    false`` starts as before, from the quaternion filter's 2 s still window; the thesis estimator never runs it)."""
 
     estimator: EstimatorSettings = field(default_factory=EstimatorSettings)
     attitude: QuaternionSettings = field(default_factory=lambda: QuaternionSettings(k_p_1_s=0.01, k_i_1_s2=0.00005))
@@ -105,9 +114,12 @@ class PredictiveStackConfig:
     tilt_min_rad: float = -90.0 * DEG
     tilt_max_rad: float = 20.0 * DEG
     drive_limits: dict | None = None
+    calibration: SweepSettings = field(default_factory=SweepSettings)
 
     def __post_init__(self) -> None:
         c = "PredictiveStackConfig"
+        if not isinstance(self.calibration, SweepSettings):
+            raise bad(c, "calibration", self.calibration, "a SweepSettings")
         if not isinstance(self.estimator, EstimatorSettings):
             raise bad(c, "estimator", self.estimator, "an EstimatorSettings")
         if not isinstance(self.predictive, PredictiveSettings):
@@ -153,7 +165,7 @@ class PredictiveStack:
     mcu = None
     signals = ("est_roll_rad", "est_pitch_rad", "est_yaw_rad", "pan_ref_rad", "tilt_ref_rad", "calibrating",
                "chassis_rate_x_rad_s", "chassis_rate_y_rad_s", "chassis_rate_z_rad_s", "tilt_ref_clamped",
-               "pan_offset_rad", "tilt_offset_rad")
+               "pan_offset_rad", "tilt_offset_rad", "calibration_segment", "calibration_residual_mg")
 
     def __init__(self, config: PredictiveStackConfig):
         self.config = config
@@ -179,6 +191,8 @@ class PredictiveStack:
         self._pan = PanUnwrapper()
         R = R_body_from_ned(c.desired_roll_rad, c.desired_pitch_rad, c.desired_yaw_rad).T
         self.axis_des_ned = R[:, 0]
+        self._calib = self._make_calibration()
+        self._cal_goal: tuple[int, dict[str, float]] | None = None
 
     def _advance_models(self, t_s: float) -> None:
         while self.pending and self.pending[0][0] <= t_s:
@@ -208,6 +222,8 @@ class PredictiveStack:
         return m.x
 
     def step(self, imu: ImuChunk, encoders: EncoderReading, t_s: float) -> Command:
+        if self._calib is not None and not self._calib.done:
+            return self._calibration_step(imu, encoders, t_s)
         c, p = self.config, self.config.predictive
         est = self.estimator
         quat = isinstance(est, QuaternionAttitude)
@@ -297,6 +313,69 @@ class PredictiveStack:
             m.advance_until(t_a)
             x_goal = goal[a] - self.q0[a] - self.offset[a]
             out[a], _ = invert_interval(m, x_goal, rate[a], c.period_s, self.dv_max[a])
+        self._command(t_s, out["pan"], out["tilt"])
+        return Command(out["pan"], out["tilt"], diag)
+
+
+    # ------------------------------------------------------------------ power-on self-calibration
+    def _make_calibration(self) -> PowerOnCalibration | None:
+        c = self.config
+        if not (c.calibration.enabled and c.predictive.estimator == "quaternion"):
+            return None
+        return PowerOnCalibration(c.calibration, c.drive_limits, c.period_s, c.latency_s,
+                                  initial_yaw_rad=c.attitude.calibration.initial_yaw_rad)
+
+    @property
+    def power_on_still_s(self) -> float:
+        """How long the base must stay still from power-on for the self-calibration [s] (0: none)."""
+        return 0.0 if self._calib is None else self._calib.budget_s
+
+    def calibration_report(self) -> dict | None:
+        """The self-calibration's result (controllers/calibration/sweep.py CalibrationResult.report), or None."""
+        cal = self._calib
+        if cal is None:
+            return None
+        if cal.result is None:
+            return {"applied": False, "reason": "not finished", "duration_s": cal.budget_s}
+        return cal.result.report()
+
+    def _calibration_step(self, imu: ImuChunk, encoders: EncoderReading, t_s: float) -> Command:
+        """One tick of the sweep: the chip models and encoder offsets kept as in :meth:`step`, the sweep's goal
+        reached with :func:`~controllers.calibration.sweep.move_target` on the models, and at its end the
+        quaternion filter started from the calibrated attitude, bias and accelerometer correction."""
+        c, cal = self.config, self._calib
+        self._advance_models(t_s)
+        meas = {"pan": self._pan.update(encoders.pan_rad), "tilt": encoders.tilt_rad}
+        if self.q0 is None:
+            self.q0 = dict(meas)
+        k = min(1.0, c.period_s / c.predictive.offset_tau_s)
+        for a in ("pan", "tilt"):
+            self.offset[a] += k * (meas[a] - (self.models[a].x + self.q0[a]) - self.offset[a])
+        at_rest = not self.pending and all(m.v == 0.0 and m.a == 0.0 and m.target == 0.0
+                                           for m in self.models.values())
+        cal.update(t_s, np.asarray(imu.t_s), np.asarray(imu.gyro_rad_s), np.asarray(imu.accel_m_s2), meas, at_rest)
+        diag = {"calibrating": 1.0, "calibration_segment": float(cal.segment), "pan_offset_rad": self.offset["pan"],
+                "tilt_offset_rad": self.offset["tilt"]}
+        out = {"pan": 0.0, "tilt": 0.0}
+        if cal.done:
+            r = cal.result
+            if r.applied:
+                self.estimator.start_calibrated(r.R_ned_body_end, r.gyro_bias_sensor_rad_s, r.correction())
+            diag["calibration_residual_mg"] = (r.fit.residual_rms_m_s2 / (1e-3 * 9.80665) if r.fit is not None
+                                               else math.nan)
+            self.history.clear()
+        elif cal.moving:
+            if self._cal_goal is None or self._cal_goal[0] != cal.segment:   # frozen per move, in model coordinates
+                self._cal_goal = (cal.segment, {a: cal.goal[a] - self.q0[a] - self.offset[a] for a in ("pan", "tilt")})
+            goal = self._cal_goal[1]
+            t_a = t_s + c.latency_s
+            for a in ("pan", "tilt"):
+                m = RampModel.from_model(self.models[a])
+                for t_arr, vp, vt in self.pending:
+                    m.advance_until(t_arr)
+                    m.set_target(vp if a == "pan" else vt)
+                m.advance_until(t_a)
+                out[a] = move_target(m, goal[a], cal.cruise[a], c.period_s)
         self._command(t_s, out["pan"], out["tilt"])
         return Command(out["pan"], out["tilt"], diag)
 
