@@ -50,10 +50,20 @@ _SCALE = np.array([5 * _MG] * 3 + [0.01] * 9 + [math.radians(1.0)] * 2)
 RANK_TOL = 1e-9
 
 
+def _chassis_force(roll: float, pitch: float, g_m_s2: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The specific force at rest in chassis coordinates, R_body_from_ned(roll, pitch, 0) (0, 0, -g), and its
+    derivatives by roll and by pitch (eq. 4.5's third column times -g)."""
+    sf, cf, st, ct = math.sin(roll), math.cos(roll), math.sin(pitch), math.cos(pitch)
+    f = -g_m_s2 * np.array([-st, ct * sf, ct * cf])
+    d_roll = -g_m_s2 * np.array([0.0, ct * cf, -ct * sf])
+    d_pitch = -g_m_s2 * np.array([-ct, -st * sf, -st * cf])
+    return f, d_roll, d_pitch
+
+
 def gravity_sensor(pan_rad: float, tilt_rad: float, base_roll_rad: float = 0.0, base_pitch_rad: float = 0.0,
                    g_m_s2: float = STANDARD_GRAVITY_M_S2) -> np.ndarray:
     """The true specific force of a camera at rest, in the sensor frame (X_s, Y_s, Z_s) [m/s^2] (module doc)."""
-    f_ch = R_body_from_ned(base_roll_rad, base_pitch_rad, 0.0) @ np.array([0.0, 0.0, -g_m_s2])
+    f_ch = _chassis_force(base_roll_rad, base_pitch_rad, g_m_s2)[0]
     return R_BODY_FROM_SENSOR.T @ (R_body_from_chassis(pan_rad, tilt_rad) @ f_ch)
 
 
@@ -64,39 +74,41 @@ def _check_poses(poses_rad) -> np.ndarray:
     return p
 
 
+def _sensor_from_chassis(p: np.ndarray) -> np.ndarray:
+    """(N, 3, 3): chassis coordinates -> sensor coordinates at each pose (the joints, then S^T)."""
+    return np.array([R_BODY_FROM_SENSOR.T @ R_body_from_chassis(pk, tk) for pk, tk in p])
+
+
 def _unpack(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float]:
     return theta[0:3], theta[3:12].reshape(3, 3), float(theta[12]), float(theta[13])
 
 
-def predict(theta, poses_rad, g_m_s2: float = STANDARD_GRAVITY_M_S2) -> np.ndarray:
+def predict(theta, poses_rad, g_m_s2: float = STANDARD_GRAVITY_M_S2, _R=None) -> np.ndarray:
     """Readings (N, 3) [m/s^2] the model gives for the parameter vector ``theta`` (PARAM_NAMES) at the poses."""
     p = _check_poses(poses_rad)
+    R = _sensor_from_chassis(p) if _R is None else _R
     b, E, roll, pitch = _unpack(np.asarray(theta, dtype=float))
-    f = np.array([gravity_sensor(pk, tk, roll, pitch, g_m_s2) for pk, tk in p])
+    f = R @ _chassis_force(roll, pitch, g_m_s2)[0]
     return b + f @ (np.eye(3) + E).T
 
 
-def jacobian(theta, poses_rad, g_m_s2: float = STANDARD_GRAVITY_M_S2) -> np.ndarray:
-    """d(readings, stacked per pose as x, y, z) / d(theta): (3N, 14). Exact for b and E (the model is linear in
-    them); central differences of 1e-6 rad for the base's two angles (truncation error ~1e-12 relative)."""
+def jacobian(theta, poses_rad, g_m_s2: float = STANDARD_GRAVITY_M_S2, _R=None) -> np.ndarray:
+    """d(readings, stacked per pose as x, y, z) / d(theta): (3N, 14), exact (the model is linear in b and E; the
+    base's angles enter through :func:`_chassis_force`'s closed-form derivatives)."""
     p = _check_poses(poses_rad)
-    th = np.asarray(theta, dtype=float)
-    b, E, roll, pitch = _unpack(th)
+    R = _sensor_from_chassis(p) if _R is None else _R
+    b, E, roll, pitch = _unpack(np.asarray(theta, dtype=float))
     n = p.shape[0]
-    J = np.zeros((3 * n, N_PARAMS))
+    f_ch, d_roll, d_pitch = _chassis_force(roll, pitch, g_m_s2)
+    f = R @ f_ch                                          # (N, 3)
     M = np.eye(3) + E
-    h = 1e-6
-    for k, (pk, tk) in enumerate(p):
-        f = gravity_sensor(pk, tk, roll, pitch, g_m_s2)
-        rows = slice(3 * k, 3 * k + 3)
-        J[rows, 0:3] = np.eye(3)
-        for i in range(3):
-            J[3 * k + i, 3 + 3 * i:6 + 3 * i] = f            # d a_i / d E_ij = f_j
-        d_roll = (gravity_sensor(pk, tk, roll + h, pitch, g_m_s2) - gravity_sensor(pk, tk, roll - h, pitch, g_m_s2))
-        d_pitch = (gravity_sensor(pk, tk, roll, pitch + h, g_m_s2) - gravity_sensor(pk, tk, roll, pitch - h, g_m_s2))
-        J[rows, 12] = M @ d_roll / (2 * h)
-        J[rows, 13] = M @ d_pitch / (2 * h)
-    return J
+    J = np.zeros((n, 3, N_PARAMS))
+    J[:, :, 0:3] = np.eye(3)
+    for i in range(3):
+        J[:, i, 3 + 3 * i:6 + 3 * i] = f                  # d a_i / d E_ij = f_j
+    J[:, :, 12] = (R @ d_roll) @ M.T
+    J[:, :, 13] = (R @ d_pitch) @ M.T
+    return J.reshape(3 * n, N_PARAMS)
 
 
 @dataclass(frozen=True)
@@ -234,21 +246,22 @@ def fit(poses_rad, readings_m_s2, weights=None, free: tuple[str, ...] | None = D
         raise bad("calibration.fit", "weights", weights, f"({p.shape[0]},) finite numbers > 0")
     names, idx = _free_index(free)
     w3 = np.repeat(w, 3)
+    R = _sensor_from_chassis(p)
     theta = np.zeros(N_PARAMS)
     it = 0
     rank, cond = 0, math.inf
+    sc = _SCALE[idx]
     for it in range(1, max_iterations + 1):
-        r = (a - predict(theta, p, g_m_s2)).reshape(-1) * w3
-        J = jacobian(theta, p, g_m_s2)[:, idx] * w3[:, None]
-        sc = _SCALE[idx]
+        r = (a - predict(theta, p, g_m_s2, R)).reshape(-1) * w3
+        J = jacobian(theta, p, g_m_s2, R)[:, idx] * w3[:, None]
         step, _, rank, s = np.linalg.lstsq(J * sc, r, rcond=RANK_TOL)
         cond = float(s[0] / s[rank - 1]) if rank else math.inf
         theta[idx] += step * sc
-        if np.max(np.abs(step)) < 1e-12:
+        if np.max(np.abs(step)) < 1e-10:       # 1e-10 of a typical size: far below any noise
             break
-    res = a - predict(theta, p, g_m_s2)
+    res = a - predict(theta, p, g_m_s2, R)
     m, n = res.size, len(names)
-    J = jacobian(theta, p, g_m_s2)[:, idx] * w3[:, None]
+    J = jacobian(theta, p, g_m_s2, R)[:, idx] * w3[:, None]
     sigma = np.full(N_PARAMS, np.nan)
     if m > n and rank == n:
         s2 = float(np.sum((res.reshape(-1) * w3) ** 2)) / (m - n)

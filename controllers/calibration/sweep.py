@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -65,11 +66,12 @@ class SweepSettings:
     * pan_rate_rad_s, tilt_rate_rad_s: cruise rates of the moves. Assumption: 2.5 and 1.5 rad/s, below the gyro's
       250 deg/s full scale (4.4 rad/s; thesis sec. 3.3) and far below the drives' VMAX (700 / 500 deg/s, eqs
       3.3-3.4), where the twin's steppers lose no steps.
-    * max_residual_mg: the fit is applied only if the RMS residual of the pose means is below it. Assumption 2 mg:
-      ~8x the expected 0.25 mg (noise only); a base that moved or a wrong model gives more.
-    * max_gyro_scatter_rad_s: ... and only if every dwell's mean gyro is this close to the bias (a moving base or a
-      pose not at rest). Assumption 0.01 rad/s (0.57 deg/s): 4x the gyro's per-dwell noise would be 0.005 deg/s,
-      so this only catches motion, as the thesis' 0.02 rad/s still threshold does (YawSettings).
+    * max_residual_mg: the fit is applied only if the RMS residual of the pose means is below it. Assumption 1 mg:
+      4x the 0.25 mg of noise alone (0.28 mg per 1 s pose mean, 11 of 30 degrees of freedom fitted; measured
+      0.24-0.26 mg on the twin's still base); a base rocking 0.5 deg at 0.2 Hz gives 1.6 mg.
+    * max_gyro_scatter_rad_s: ... and only if every dwell's mean gyro is this close to the bias. Assumption 1e-3
+      rad/s (0.057 deg/s): 5x the largest of the 8 dwell means' deviations seen on the twin's still base (1.8e-4
+      rad/s: 0.005 deg/s/sqrt(Hz) over 1 s, 6e-5 rad/s each); a base rocking 0.1 deg at 0.2 Hz gives 1.3e-3.
     """
 
     enabled: bool = True
@@ -79,8 +81,8 @@ class SweepSettings:
     final_dwell_s: float = 3.0
     pan_rate_rad_s: float = 2.5
     tilt_rate_rad_s: float = 1.5
-    max_residual_mg: float = 2.0
-    max_gyro_scatter_rad_s: float = 0.01
+    max_residual_mg: float = 1.0
+    max_gyro_scatter_rad_s: float = 1e-3
 
     def __post_init__(self) -> None:
         c = "SweepSettings"
@@ -159,6 +161,27 @@ def simulate_move(limits: dict[str, RampLimits], distance_rad: dict[str, float],
     raise RuntimeError("simulate_move: no rest after 100000 ticks")  # unreachable for finite moves
 
 
+@lru_cache(maxsize=32)
+def sweep_budget_s(s: SweepSettings, pan: RampLimits, tilt: RampLimits, period_s: float, latency_s: float) -> float:
+    """The still time the sweep needs [s]: its moves simulated on the chip models (:func:`simulate_move`; the first
+    and the last with the worst start tilt inside the stops, 5 deg grid), every settle and dwell window, the
+    shortest final dwell, and 3 ticks of slack per window (each phase change waits for the next tick)."""
+    limits, cruise = {"pan": pan, "tilt": tilt}, {"pan": s.pan_rate_rad_s, "tilt": s.tilt_rate_rad_s}
+
+    def move(d_pan: float, d_tilt: float) -> float:
+        return simulate_move(limits, {"pan": d_pan, "tilt": d_tilt}, cruise, period_s, latency_s)
+    poses = list(s.poses_rad)
+    inner = sum(move(b[0] - a[0], b[1] - a[1]) for a, b in zip(poses[:-1], poses[1:]))
+    worst = 0.0
+    for t0 in np.linspace(-90.0 * DEG, 20.0 * DEG, 23):   # any start tilt inside the stops (eq. 3.2)
+        first = move(poses[0][0], poses[0][1] - t0) if poses else 0.0
+        last = move(-poses[-1][0], t0 - poses[-1][1]) if poses else 0.0
+        worst = max(worst, first + last)
+    n_windows = len(poses) + 2
+    return float(inner + worst + n_windows * s.settle_s + (n_windows - 1) * s.dwell_s + s.final_dwell_s
+                 + 3 * n_windows * period_s + period_s)
+
+
 # ----------------------------------------------------------------------------------------------- the runtime
 @dataclass
 class _Pose:
@@ -184,22 +207,8 @@ class PowerOnCalibration:
         self.reset()
 
     # -------------------------------------------------------------- the budget
-    def _move_s(self, d_pan: float, d_tilt: float) -> float:
-        return simulate_move(self.limits, {"pan": d_pan, "tilt": d_tilt}, self.cruise, self.period_s, self.latency_s)
-
     def _budget(self) -> float:
-        s, T = self.s, self.period_s
-        poses = list(s.poses_rad)
-        inner = sum(self._move_s(b[0] - a[0], b[1] - a[1]) for a, b in zip(poses[:-1], poses[1:]))
-        worst = 0.0
-        for t0 in np.linspace(-90.0 * DEG, 20.0 * DEG, 23):   # any start tilt inside the stops (eq. 3.2), 5 deg grid
-            first = self._move_s(poses[0][0], poses[0][1] - t0) if poses else 0.0
-            last = self._move_s(-poses[-1][0], t0 - poses[-1][1]) if poses else 0.0
-            worst = max(worst, first + last)
-        n_windows = len(poses) + 2
-        # every phase change waits for the next tick: 3 ticks of slack per window
-        return float(inner + worst + n_windows * s.settle_s + (n_windows - 1) * s.dwell_s + s.final_dwell_s
-                     + 3 * n_windows * T + T)
+        return sweep_budget_s(self.s, self.limits["pan"], self.limits["tilt"], self.period_s, self.latency_s)
 
     # -------------------------------------------------------------- state
     def reset(self) -> None:
