@@ -11,7 +11,8 @@ method ``step(imu, encoders, t_s) -> Command``.
 Power-on calibration: a controller with a ``power_on_still_s`` > 0 (the predictive stack's self-calibration,
 controllers/calibration/) gets a still base for that long *before* the scenario: the base's motion is shifted by it
 (:class:`StillFirst`; the scenario's ``[calibration] still_s`` overrides the length, 0 = none: the controller then
-calibrates on whatever the base does), the run lasts that much longer, and the statistics window starts after it.
+calibrates on whatever the base does), the run lasts that much longer (``metrics["duration_s"]`` stays the
+scenario's; the ticks' time starts at power-on) and the statistics window starts after it.
 ``metrics["calibration"]`` holds the controller's ``calibration_report()`` and ``still_s``.
 """
 from __future__ import annotations
@@ -175,7 +176,6 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
     pre_s = need_s if s.calibration_still_s is None else s.calibration_still_s
     if need_s > 0.0 and pre_s > 0.0 and s.experiment is None:      # the still phase before the scenario
         base = StillFirst(base, pre_s)
-        s = replace(s, duration_s=s.duration_s + pre_s)
         twin = Twin(cfg, base, seed=s.seed)
         desired = _truth_desired_fn(s, twin)
         if controller is None or isinstance(controller, str):
@@ -183,18 +183,18 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
                                    truth=OracleTruth(twin, base, desired), drive=cfg.model.drive)
     else:
         pre_s = 0.0
-    meta = {"scenario": s.name, "seed": s.seed, "duration_s": s.duration_s, "controller": name,
-            "experiment": s.experiment.meta() if s.experiment else None, "base": base.describe()}
+    meta = {"scenario": s.name, "seed": s.seed, "duration_s": s.duration_s, "power_on_still_s": pre_s,
+            "controller": name, "experiment": s.experiment.meta() if s.experiment else None, "base": base.describe()}
     t0 = time.perf_counter()
-    rec = twin.run(ctrl, s.duration_s, desired_fn=desired, progress=progress, camera_fps=camera_fps)
+    rec = twin.run(ctrl, s.duration_s + pre_s, desired_fn=desired, progress=progress, camera_fps=camera_fps)
     wall = time.perf_counter() - t0
     # The controller's yaw is relative to its start-up heading (eq. 4.29 starts at 0): add the true start-up
     # heading so that estimate and truth compare in one frame.
     rec.ticks["est_euler_rad"][:, 2] += desired(0.0)[2] - s.desired_euler_rad[2] if s.experiment is None else 0.0
     metrics = {"scenario": s.name, "seed": s.seed, "duration_s": s.duration_s, "controller": name,
-               "wall_s": wall, "realtime_factor": s.duration_s / wall if wall > 0 else None,
+               "wall_s": wall, "realtime_factor": (s.duration_s + pre_s) / wall if wall > 0 else None,
                "placement": rec.placement}
-    transient = pre_s + s.settle_s + min(DEFAULT_TRANSIENT_S, (s.duration_s - pre_s) / 4)
+    transient = pre_s + s.settle_s + min(DEFAULT_TRANSIENT_S, s.duration_s / 4)
     metrics.update(compute_metrics(rec.ticks, rec.fine, meta, transient_s=transient))
     if need_s > 0.0 or callable(getattr(ctrl, "calibration_report", None)):
         report = ctrl.calibration_report() if callable(getattr(ctrl, "calibration_report", None)) else None
@@ -202,7 +202,8 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
     metrics["attenuation_db"] = None
     if baseline and name != "hold" and s.base.get("kind", "still") != "still" and s.experiment is None:
         hold = Twin(cfg, base, seed=s.seed)
-        hrec = hold.run(HoldController(cfg.model.loop.controller_dt_s), s.duration_s, desired_fn=_truth_desired_fn(s, hold))
+        hrec = hold.run(HoldController(cfg.model.loop.controller_dt_s), s.duration_s + pre_s,
+                        desired_fn=_truth_desired_fn(s, hold))
         hm = compute_metrics(hrec.ticks, hrec.fine, meta, transient_s=transient)
         metrics["los_error_hold_deg"] = hm["los_error_deg"]
         if hm["los_error_deg"] and metrics["los_error_deg"]:

@@ -42,6 +42,7 @@ from controllers.core.rotations import R_body_from_ned
 from controllers.core.units import DEG
 from controllers.core.validation import bad
 from controllers.estimation.attitude import AttitudeEstimator, EstimatorSettings
+from controllers.estimation.fusion import STANDARD_GRAVITY_M_S2
 from controllers.estimation.quaternion import QuaternionAttitude, QuaternionSettings
 from controllers.pointing.reference import PanUnwrapper
 from controllers.models.ramp_inversion import RampModel, invert_interval, max_rate_step
@@ -349,8 +350,9 @@ class PredictiveStack:
         if self.q0 is None:
             self.q0 = dict(meas)
         k = min(1.0, c.period_s / c.predictive.offset_tau_s)
-        for a in ("pan", "tilt"):
-            self.offset[a] += k * (meas[a] - (self.models[a].x + self.q0[a]) - self.offset[a])
+        for a in ("pan", "tilt"):      # not while moving: the 50 Hz encoder lags the model by up to 20 ms there
+            if not cal.moving:
+                self.offset[a] += k * (meas[a] - (self.models[a].x + self.q0[a]) - self.offset[a])
         at_rest = not self.pending and all(m.v == 0.0 and m.a == 0.0 and m.target == 0.0
                                            for m in self.models.values())
         cal.update(t_s, np.asarray(imu.t_s), np.asarray(imu.gyro_rad_s), np.asarray(imu.accel_m_s2), meas, at_rest)
@@ -361,8 +363,8 @@ class PredictiveStack:
             r = cal.result
             if r.applied:
                 self.estimator.start_calibrated(r.R_ned_body_end, r.gyro_bias_sensor_rad_s, r.correction())
-            diag["calibration_residual_mg"] = (r.fit.residual_rms_m_s2 / (1e-3 * 9.80665) if r.fit is not None
-                                               else math.nan)
+            diag["calibration_residual_mg"] = (r.fit.residual_rms_m_s2 / (1e-3 * STANDARD_GRAVITY_M_S2)
+                                               if r.fit is not None else math.nan)
             self.history.clear()
         elif cal.moving:
             if self._cal_goal is None or self._cal_goal[0] != cal.segment:   # frozen per move, in model coordinates

@@ -59,7 +59,7 @@ def test_the_still_phase_comes_before_the_scenario_and_is_reported(still_runs):
     cal, nocal = still_runs
     m, d = cal.metrics, cal.metrics["calibration"]
     assert d["still_s"] == d["duration_s"] > 10.0 and d["sweep_end_s"] <= d["duration_s"] + 1e-9
-    assert m["duration_s"] == pytest.approx(8.0 + d["still_s"])
+    assert m["duration_s"] == 8.0 and cal.ticks["t_s"][-1] == pytest.approx(8.0 + d["still_s"], abs=0.06)
     assert m["transient_s"] >= d["still_s"]               # the window starts after the calibration
     t, calibrating = cal.ticks["t_s"], cal.diagnostics["calibrating"]
     assert np.all(calibrating[t < d["duration_s"] - 0.1] == 1.0) and np.all(calibrating[t > d["duration_s"] + 0.1] == 0)
