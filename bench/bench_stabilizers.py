@@ -1,7 +1,8 @@
 """Every controller on the stabilization scenarios: tele image motion, LOS jitter, LOS error, attenuation, lost steps.
 
 Mean over seeds (each seed is its own sea and sensor draw, scenarios/seeding.py). Prints a Markdown table and writes
-runs/bench_stabilizers.json. Not a test: it measures; tests/regression/test_performance.py asserts the targets.
+runs/bench_stabilizers.json. A controller with a power-on self-calibration (predictive) runs it first, on a still
+base before the scenario (twin/run.py); the last column is its duration (not in the statistics window). Not a test: it measures; tests/regression/test_performance.py asserts the targets.
 
     .venv/bin/python bench/bench_stabilizers.py                       # seeds 0-4, 60 s (about 15 min on 2 cores)
     .venv/bin/python bench/bench_stabilizers.py --seeds 0 --duration 30 --scenarios boat-abeam,shakespear
@@ -19,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 CONTROLLERS = ("thesis", "thesis-ff", "thesis-cascade", "predictive", "oracle")
-SCENARIOS = ("boat", "boat-abeam", "shakespear", "robot-arm", "boat-look-down", "boat-nadir")
+SCENARIOS = ("still", "boat", "boat-abeam", "shakespear", "robot-arm", "boat-look-down", "boat-nadir")
 
 
 def _one(job):
@@ -29,9 +30,11 @@ def _one(job):
         m = run(scenario, controller, duration_s=duration, seed=seed).metrics
     except Exception as e:  # an unstable run is a result of the table, not a crash of the bench
         return job, {"error": f"{type(e).__name__}: {e}"}
+    cal = m.get("calibration") or {}
     return job, {"tele_px": m["image_motion_px"]["tele"]["rms"], "jitter_deg": m["los_jitter_deg"]["rms"],
                  "los_deg": m["los_error_deg"]["rms"], "attenuation_db": m["attenuation_db"],
-                 "lost_steps": (m["pan"]["lost_steps"] or 0) + (m["tilt"]["lost_steps"] or 0)}
+                 "lost_steps": (m["pan"]["lost_steps"] or 0) + (m["tilt"]["lost_steps"] or 0),
+                 "calibration_s": cal.get("still_s") if cal.get("applied") else None}
 
 
 def main(argv=None) -> int:
@@ -53,20 +56,22 @@ def main(argv=None) -> int:
     rows = {}
     print(f"{len(jobs)} runs of {a.duration:g} s (seeds {a.seeds}) in {wall:.0f} s on {a.jobs} processes\n")
     print("| scenario | controller | tele image motion [px/frame] | LOS jitter [deg] | LOS rms [deg] | "
-          "attenuation [dB] | lost steps |")
-    print("|---|---|---|---|---|---|---|")
+          "attenuation [dB] | lost steps | power-on calibration [s] |")
+    print("|---|---|---|---|---|---|---|---|")
     for s in scen:
         for c in ctrls:
             rs = [results[(s, c, k, a.duration)] for k in seeds]
             errs = [r["error"] for r in rs if "error" in r]
             ok = [r for r in rs if "error" not in r]
-            mean = {k: float(np.mean([r[k] for r in ok if r[k] is not None])) if ok else None
-                    for k in ("tele_px", "jitter_deg", "los_deg", "attenuation_db", "lost_steps")}
+            mean = {k: float(np.mean([r[k] for r in ok if r[k] is not None]))
+                    if any(r[k] is not None for r in ok) else None
+                    for k in ("tele_px", "jitter_deg", "los_deg", "attenuation_db", "lost_steps", "calibration_s")}
             rows[f"{s}/{c}"] = {"mean": mean, "errors": errs, "n": len(ok)}
             f = lambda x, nd: "-" if x is None or not np.isfinite(x) else f"{x:.{nd}f}"  # noqa: E731
             note = f" ({len(errs)} failed: {errs[0][:60]})" if errs else ""
             print(f"| `{s}` | {c} | {f(mean['tele_px'], 1)} | {f(mean['jitter_deg'], 3)} | {f(mean['los_deg'], 3)} "
-                  f"| {f(mean['attenuation_db'], 1)} | {f(mean['lost_steps'], 0)}{note} |")
+                  f"| {f(mean['attenuation_db'], 1)} | {f(mean['lost_steps'], 0)} | {f(mean['calibration_s'], 1)}"
+                  f"{note} |")
     out = Path("runs")
     out.mkdir(exist_ok=True)
     (out / "bench_stabilizers.json").write_text(json.dumps({"seeds": seeds, "duration_s": a.duration,

@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from controllers.core.rotations import R_BODY_FROM_SENSOR, R_body_from_chassis, R_body_from_ned
+from controllers.core.rotations import R_BODY_FROM_SENSOR, R_body_from_chassis
 from controllers.core.validation import bad
 from controllers.estimation.fusion import STANDARD_GRAVITY_M_S2
 

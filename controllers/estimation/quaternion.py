@@ -57,6 +57,10 @@ the mean of all samples), the window's mean gyro is the bias, the accelerometer 
 ``startup_gain_1_s`` and no integral term, and the rate about the estimated vertical is removed (the heading is
 held, as the thesis holds yaw, without any Euler angle). The mean becomes b when the window completes.
 
+Power-on self-calibration (controllers/calibration/, the predictive stack): :meth:`QuaternionAttitude.start_calibrated`
+starts the filter at a given attitude with a given gyro bias, skips the still window, and from then on corrects
+every accelerometer sample, f = M^-1 (a - b), before the tests and the correction above use it.
+
 Samples that are not finite, clipped (>= 32767/32768 of full scale, like the thesis' estimator), or not later than
 the previous one are rejected and counted; an empty chunk changes nothing; the state never becomes NaN.
 """

@@ -262,6 +262,7 @@ def test_the_stacks_sweep_starts_the_filter_at_the_true_attitude_with_the_true_c
     truth = Rotation.from_euler("Z", -yaw0).as_matrix() @ truth
     angle = Rotation.from_matrix(est.R_ned_body.T @ truth).magnitude()
     assert angle < D(1e-3)
+    np.testing.assert_allclose(est.gyro_bias_sensor_rad_s, gyro_bias, atol=1e-9)
     np.testing.assert_allclose(est.accel_correction.apply(readings([(pan_end, tilt_end)], b, M, base)),
                                readings([(pan_end, tilt_end)], np.zeros(3), np.eye(3), base),
                                atol=1e-3 * MG)
@@ -284,3 +285,24 @@ def test_the_budget_covers_the_worst_start_and_grows_with_the_dwell():
     longer = sweep_budget_s(SweepSettings(dwell_s=2.0), PAN, TILT, 0.05, 0.008)
     assert longer == pytest.approx(base + 7 * 1.0)            # 7 windows of 1 s more (the last one is the budget's)
     assert 15.0 < base < 40.0
+
+
+def test_the_filter_uses_the_correction_on_every_later_sample():
+    """A still camera whose accelerometer reads 10 mg off and 1.5 % cross-axis: started at the true attitude with
+    the true correction the filter stays there (its gravity is the truth); without the correction it walks to the
+    biased direction, ~0.9 deg away, with its k_p = 0.227 1/s time constant of 4.4 s."""
+    from controllers.estimation.quaternion import QuaternionAttitude
+    b = np.array([3.0, 8.0, -6.0]) * MG
+    M = np.eye(3) + np.array([[0.0, 0.0, 0.015], [0.015, 0.0, 0.0], [-0.01, 0.0, 0.0]])
+    pose = (D(20.0), D(-10.0))
+    truth = camera_rotation(*pose).as_matrix()[0]
+    t = np.arange(1, 15001) * 0.002                        # 30 s at 500 Hz
+    a = np.tile(readings([pose], b, M), (t.size, 1))
+    out = {}
+    for name, corr in (("with", AccelCorrection.from_arrays(b, np.linalg.inv(M))), ("without", None)):
+        f = QuaternionAttitude()
+        f.start_calibrated(truth, np.zeros(3), corr)
+        for i in range(0, t.size, 25):
+            f.update(ImuChunk(t[i:i + 25], np.zeros((25, 3)), a[i:i + 25]))
+        out[name] = math.degrees(Rotation.from_matrix(f.R_ned_body.T @ truth).magnitude())
+    assert out["with"] < 1e-3 and out["without"] > 0.5, out
