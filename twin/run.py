@@ -12,7 +12,8 @@ Power-on calibration: a controller with a ``power_on_still_s`` > 0 (the predicti
 controllers/calibration/) gets a still base for that long *before* the scenario: the base's motion is shifted by it
 (:class:`StillFirst`; the scenario's ``[calibration] still_s`` overrides the length, 0 = none: the controller then
 calibrates on whatever the base does), the run lasts that much longer (``metrics["duration_s"]`` stays the
-scenario's; the ticks' time starts at power-on) and the statistics window starts after it.
+scenario's; the ticks' time starts at power-on) and the statistics window starts after it (and after the
+calibration's own duration when that is longer).
 ``metrics["calibration"]`` holds the controller's ``calibration_report()`` and ``still_s``.
 """
 from __future__ import annotations
@@ -194,7 +195,8 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
     metrics = {"scenario": s.name, "seed": s.seed, "duration_s": s.duration_s, "controller": name,
                "wall_s": wall, "realtime_factor": (s.duration_s + pre_s) / wall if wall > 0 else None,
                "placement": rec.placement}
-    transient = pre_s + s.settle_s + min(DEFAULT_TRANSIENT_S, s.duration_s / 4)
+    # the window starts after the calibration too when it runs inside the scenario ([calibration] still_s < need)
+    transient = max(pre_s + s.settle_s, need_s) + min(DEFAULT_TRANSIENT_S, s.duration_s / 4)
     metrics.update(compute_metrics(rec.ticks, rec.fine, meta, transient_s=transient))
     if need_s > 0.0 or callable(getattr(ctrl, "calibration_report", None)):
         report = ctrl.calibration_report() if callable(getattr(ctrl, "calibration_report", None)) else None

@@ -71,10 +71,11 @@ def test_the_still_phase_comes_before_the_scenario_and_is_reported(still_runs):
 
 
 def test_a_scenario_can_withhold_the_still_phase(tmp_path):
-    """[calibration] still_s = 0: nothing is added; the sweep then runs inside the scenario's own time (here the
-    still base, so it still succeeds, and the window, which knows nothing of it, is simply the scenario's)."""
+    """[calibration] still_s = 0: nothing is added; the sweep then runs inside the scenario's own time (not
+    finished in 2 s here) and the statistics window still starts after its duration."""
     p = tmp_path / "s.toml"
     p.write_text('duration_s = 2.0\n[base]\nkind = "still"\n[calibration]\nstill_s = 0.0\n')
     r = tr.run(p, "predictive", seed=0, baseline=False)
     assert r.metrics["duration_s"] == 2.0 and r.metrics["calibration"]["still_s"] == 0.0
-    assert r.metrics["calibration"]["applied"] is False         # not finished within 2 s
+    assert r.metrics["calibration"]["applied"] is False and r.ticks["t_s"][-1] < 2.0
+    assert r.metrics["transient_s"] >= r.metrics["calibration"]["duration_s"] and r.metrics["los_error_deg"] is None
