@@ -16,7 +16,8 @@ from scenarios.loader import load
 
 @pytest.fixture(scope="module")
 def shaker_run():
-    return tr.run("shakespear", "predictive", duration_s=12.0, seed=0, baseline=False)
+    return tr.run("shakespear", "predictive", duration_s=12.0, seed=0, baseline=False,
+                  overrides={"controller.calibration.enabled": False})   # the base timeline unshifted
 
 
 def test_the_chassis_rate_estimate_is_the_true_base_rate(shaker_run):
