@@ -66,7 +66,8 @@ def test_metrics_against_closed_forms():
 @pytest.fixture(scope="module")
 def boat_run():
     from twin.run import run
-    return run("boat", "predictive", duration_s=12.0, seed=0, baseline=False, eis=True)
+    return run("boat", "predictive", duration_s=12.0, seed=0, baseline=False, eis=True,
+               overrides={"controller.calibration.enabled": False})  # no power-on still phase: 12 s of sea
 
 
 def test_a_run_records_every_frame_and_reports_the_eis(boat_run):

@@ -10,7 +10,8 @@ from twin.outputs.video import _eis_at, _per_frame_px
 
 
 def test_the_crop_shift_follows_the_true_content_motion():
-    r = tr.run("boat-abeam", "predictive", duration_s=12.0, seed=0, baseline=False, eis=True)
+    r = tr.run("boat-abeam", "predictive", duration_s=12.0, seed=0, baseline=False, eis=True,
+               overrides={"controller.calibration.enabled": False})
     t = np.asarray(r.eis["eis_frame_t_s"], dtype=float)
     keep = (t > 5.0) & np.asarray(r.eis["eis_ready"], dtype=bool)   # the EIS' filter has converged
     hfov = np.radians(2.36)  # the tele lens (twin/sensors/camera.py, the image-motion metric)
