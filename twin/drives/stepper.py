@@ -147,6 +147,36 @@ class AxisDrive:
         t_max = self.t_hold if w <= self.w_corner else self.t_hold * self.w_corner / w
         return t_max * math.sin(e) - self.kp * delta + self.c_emf * cmd_rate_rad_s
 
+    # ------------------------------------------------------------------ the compiled kernel's view (twin/loop/kernel.py)
+    def kernel_params(self) -> np.ndarray:
+        """The constants the compiled kernel needs, in its P_* order (twin/loop/kernel.py); after :meth:`bind`."""
+        from twin.loop import kernel as K
+        p = np.zeros(K.N_PARAMS)
+        p[K.P_IDEAL], p[K.P_ELECTRICAL] = float(self.ideal), float(self.electrical)
+        p[K.P_TEETH], p[K.P_KP], p[K.P_THOLD], p[K.P_WCORNER] = self.teeth, self.kp, self.t_hold, self.w_corner
+        p[K.P_CEMF], p[K.P_SLIP_PERIOD], p[K.P_NSUB], p[K.P_R] = (self.c_emf, self.slip_period_rad, self._n_sub,
+                                                                  self._r_ohm)
+        p[K.P_ISET], p[K.P_KM], p[K.P_VMAX], p[K.P_DECAY] = self._i_set, self._km, self._v_max, self._decay
+        p[K.P_GAIN], p[K.P_DT] = self._gain, self.dt_s
+        p[K.P_Q], p[K.P_V], p[K.P_APOS], p[K.P_ANL] = self._q, self._v, self._a_pos, self._a_nl
+        return p
+
+    def kernel_state(self, s: np.ndarray) -> None:
+        """Write the per-step state (slip offset, lost steps, phase currents, previous angles) into row ``s``."""
+        from twin.loop import kernel as K
+        s[K.S_SLIP], s[K.S_LOST], s[K.S_IA], s[K.S_IB] = self.slip_offset_rad, self.lost_steps, self.i_a, self.i_b
+        has = self._prev_cmd_rad is not None
+        s[K.S_HAS_PREV], s[K.S_PREV_CMD], s[K.S_PREV_ROT] = float(has), self._prev_cmd_rad if has else 0.0, \
+            self._prev_rotor_rad
+
+    def kernel_load(self, s: np.ndarray) -> None:
+        """Take the state back from row ``s`` after the kernel ran (the inverse of :meth:`kernel_state`)."""
+        from twin.loop import kernel as K
+        self.slip_offset_rad, self.lost_steps = float(s[K.S_SLIP]), int(s[K.S_LOST])
+        self.i_a, self.i_b = float(s[K.S_IA]), float(s[K.S_IB])
+        self._prev_cmd_rad = float(s[K.S_PREV_CMD]) if s[K.S_HAS_PREV] else None
+        self._prev_rotor_rad = float(s[K.S_PREV_ROT])
+
     @property
     def phase_currents_a(self) -> tuple[float, float]:
         """(i_A, i_B) at the latest call (electrical model; 0 before the first call)."""

@@ -128,8 +128,12 @@ class EncodersPart:
 
     def read(self, t_s: float) -> EncoderReading:
         q = self._qpos
-        self.latest = EncoderReading(pan_rad=self.pan.read(t_s, float(q[self._qp])),
-                                     tilt_rad=self.tilt.read(t_s, float(q[self._qt])), t_s=t_s)
+        return self.read_angles(t_s, float(q[self._qp]), float(q[self._qt]))
+
+    def read_angles(self, t_s: float, pan_true_rad: float, tilt_true_rad: float) -> EncoderReading:
+        """Sample both encoders at t_s given the true joint angles then (the compiled kernel records them)."""
+        self.latest = EncoderReading(pan_rad=self.pan.read(t_s, pan_true_rad),
+                                     tilt_rad=self.tilt.read(t_s, tilt_true_rad), t_s=t_s)
         return self.latest
 
     def publish(self, T, i: int) -> None:

@@ -16,6 +16,7 @@ state's time (docs/api_notes.md sec. 1.2). Ground truth is taken with ``mj_kinem
 from __future__ import annotations
 
 import math
+import os
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -38,6 +39,10 @@ from twin.sensors.imu import Mpu6050Params
 from twin.sensors.specific_force import true_specific_force_step
 
 
+#: the per-step kernels TwinConfig.kernel may name
+KERNELS = ("numba", "python")
+
+
 class SimulationUnstableError(RuntimeError):
     """The physics diverged (NaN/inf or MuJoCo's bad-acceleration warning): the run is stopped, not returned."""
 
@@ -50,12 +55,17 @@ class TwinConfig:
     tilt_encoder: EncoderParams = field(default_factory=EncoderParams.tilt)
     initial_pan_rad: float = 0.0
     initial_tilt_rad: float = 0.0
+    #: the per-physics-step kernel: "numba" (compiled, twin/loop/kernel.py) or "python" (the reference, same
+    #: numbers); default from the environment variable PTZ_TWIN_KERNEL, else "numba" (docs/speed.md)
+    kernel: str = field(default_factory=lambda: os.environ.get("PTZ_TWIN_KERNEL", "numba"))
 
     def __post_init__(self) -> None:
         for name, cls in (("model", ModelConfig), ("imu", Mpu6050Params), ("pan_encoder", EncoderParams),
                           ("tilt_encoder", EncoderParams)):
             if not isinstance(getattr(self, name), cls):
                 fail("TwinConfig", name, getattr(self, name), f"a {cls.__name__}")
+        if self.kernel not in KERNELS:
+            fail("TwinConfig", "kernel", self.kernel, f"one of {', '.join(KERNELS)} (or set PTZ_TWIN_KERNEL)")
         finite("TwinConfig", "initial_pan_rad", self.initial_pan_rad)
         g = self.model.gimbal
         if not g.tilt_min_rad <= self.initial_tilt_rad <= g.tilt_max_rad:
@@ -108,6 +118,7 @@ class Twin:
         self.parts = [self.base_part, *self.drive_parts, self.imu_part, self.truth]
         # issue 9: mj_step + the accelerometer re-evaluated from the step's real motion (twin/sensors/specific_force.py)
         self._step = true_specific_force_step(self.m, d)
+        self._kernel_args = self._bind_kernel() if self.config.kernel == "numba" else None
 
     def reset(self, seed: int | None = None) -> None:
         """Back to the power-on state: fresh drives and sensors (their random streams from ``seed``, default the
@@ -220,8 +231,59 @@ class Twin:
                 recorder.tick(i, t_i, inputs, command, self.parts)
             self._substeps(k0, k0 + n_mcu)
 
+    def _bind_kernel(self) -> dict:
+        """What the compiled kernel (twin/loop/kernel.py) keeps across calls: libmujoco's entry points, the
+        mjData views it writes, the drives' constants and state rows, scratch."""
+        from twin.loop import kernel as K
+        m, d = self.m, self.d
+        if float(m.opt.timestep) != self.h:
+            fail("Twin", "model.opt.timestep", float(m.opt.timestep), f"model.loop.physics_dt_s = {self.h}")
+        bp = self.base_part
+        for idx in (bp.drive.act, bp.drive.dofs):
+            if not np.array_equal(idx, np.arange(idx[0], idx[0] + 6)):
+                fail("Twin", "base actuators/dofs", idx.tolist(), "six consecutive indices (twin/plant/model.py)")
+        dr = (self.drives["pan"], self.drives["tilt"])
+        n_enc_max = self.n_tick // self.n_enc + 2
+        return dict(fn=K.entry_points(), m_addr=int(m._address), d_addr=int(d._address),
+                    b_act0=int(bp.drive.act[0]), b_dof0=int(bp.drive.dofs[0]),
+                    drv_p=np.stack([x.kernel_params() for x in dr]), drv_s=np.zeros((2, K.N_STATE)),
+                    v_scratch=np.empty((2, m.nv)), reads=np.empty((2, m.nsensordata)),
+                    enc_buf=np.empty((n_enc_max, 3)), body_ids=self.truth._ids.astype(np.int64))
+
     def _substeps(self, k0: int, k1: int) -> None:
-        """Physics steps k0 .. k1-1 of the current tick: the per-step kernel (one unit, to be compiled)."""
+        """Physics steps k0 .. k1-1 of the current tick: the compiled kernel, or the reference (TwinConfig.kernel;
+        the camera view renders from Python, so a rendered run uses the reference)."""
+        ka = self._kernel_args
+        if ka is None or self._view is not None:
+            return self._substeps_python(k0, k1)
+        from twin.loop.kernel import substeps
+        d, truth, imu, enc = self.d, self.truth, self.imu_part, self.encoder_part
+        if k0 == 0:
+            truth.j = 0
+        dpan, dtilt = self.drives["pan"], self.drives["tilt"]
+        drv_s = ka["drv_s"]
+        dpan.kernel_state(drv_s[0])
+        dtilt.kernel_state(drv_s[1])
+        bp, (pp, tp) = self.base_part, self.drive_parts
+        t_end, truth.j, n_read = substeps(
+            ka["fn"], ka["m_addr"], ka["d_addr"], k0, k1, self.step_index, d.time, self.h, 1.0 / self.h,
+            self.n_truth, self.n_enc, d.ctrl, d.qfrc_applied, d.qpos, d.qvel, d.qacc, d.sensordata, d.xpos, d.xquat,
+            ka["b_act0"], ka["b_dof0"], bp.q_ref, bp.ff, pp.x, pp.v, tp.x, tp.v, ka["drv_p"], drv_s,
+            self.gyro_adr, self.accel_adr, imu.raw, imu.raw_t, ka["body_ids"], truth.t, truth.pos, truth.quat,
+            truth.j, ka["v_scratch"], ka["reads"], ka["enc_buf"], self.qadr["pan"], self.qadr["tilt"])
+        dpan.kernel_load(drv_s[0])
+        dtilt.kernel_load(drv_s[1])
+        if t_end != d.time:
+            raise RuntimeError(f"the compiled kernel's clock {t_end!r} s differs from MuJoCo's {d.time!r} s; "
+                               "run with TwinConfig(kernel='python') (PTZ_TWIN_KERNEL=python)")
+        eb = ka["enc_buf"]
+        for r in range(n_read):
+            t, q_pan, q_tilt = eb[r]
+            enc.read_angles(float(t), float(q_pan), float(q_tilt))
+        imu.filled = True
+
+    def _substeps_python(self, k0: int, k1: int) -> None:
+        """Physics steps k0 .. k1-1 of the current tick in Python: the reference the compiled kernel matches."""
         m, d, h = self.m, self.d, self.h
         n_truth, n_enc = self.n_truth, self.n_enc
         ctrl, qfrc, sd = d.ctrl, d.qfrc_applied, d.sensordata

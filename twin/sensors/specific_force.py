@@ -28,7 +28,11 @@ What changes in mjData: the acceleration-stage sensordata (the accelerometer; th
 sensor keep mj_step's values, the mean of two equal numbers being exact), d.qacc (now the step's real
 acceleration, so the gimbal joints' accelerations are the motion's too), d.cvel and d.cdof_dot (q0 with v1),
 d.cacc, d.cfrc_int, d.cfrc_ext (the v1 evaluation). qpos, qvel, time, qacc_warmstart and hence the motion stay
-exactly those of a plain ``mj_step`` (tested bit for bit). Cost: 2 x (mj_rnePostConstraint + mj_sensorAcc), one
+exactly those of a plain ``mj_step`` (tested bit for bit). The acceleration is formed elementwise, (v1 - v0) * (1/h),
+each operation exactly rounded, so the compiled kernel (twin/loop/kernel.py) reproduces it bit for bit on any CPU;
+the former BLAS form, a 1x2 @ 2xnv dot, fuses multiply-adds in an order that depends on the OpenBLAS kernel (on the
+project's VM the first 8 entries one way, the tail the other) and differs from it by about one rounding of qacc
+(~1e-16 relative): the accelerometer's raw value by as much, below its 16-bit register's LSB by 12 orders. Cost: 2 x (mj_rnePostConstraint + mj_sensorAcc), one
 mj_comVel and eight small array operations: 9.4 us per step against 4.8 us for mj_step alone on the twin's model
 (2-core VM, minimum of 40 x 5000 steps), about +20 % on the twin's whole loop.
 """
@@ -65,7 +69,6 @@ def true_specific_force_step(m: mujoco.MjModel, d: mujoco.MjData) -> Callable[[]
     qvel, qacc, sensordata = d.qvel, d.qacc, d.sensordata
     v = np.empty((2, m.nv))                   # rows: the velocity before (v0) and after (v1) the step
     v0, v1 = v[0], v[1]
-    diff = np.array([-inv_h, inv_h])          # diff @ v = (v1 - v0) / h: the acceleration the integrator applied
     reads = np.empty((2, m.nsensordata))     # rows: the sensors of the evaluation with v0, with v1
     mean = np.array([0.5, 0.5])               # mean @ reads: their mean (position/velocity sensors: x/2 + x/2 = x)
     mj_step, com_vel, rne_post, sensor_acc = (mujoco.mj_step, mujoco.mj_comVel, mujoco.mj_rnePostConstraint,
@@ -75,7 +78,8 @@ def true_specific_force_step(m: mujoco.MjModel, d: mujoco.MjData) -> Callable[[]
         v0[:] = qvel
         mj_step(m, d)
         v1[:] = qvel
-        np.dot(diff, v, out=qacc)
+        np.subtract(v1, v0, out=qacc)   # (v1 - v0) / h, elementwise and exactly rounded (see above)
+        np.multiply(qacc, inv_h, out=qacc)
         qvel[:] = v0             # cvel and cdof_dot are still mj_step's, from v0
         rne_post(m, d)           # cacc = sum(cdof_dot qvel + cdof qacc) down the tree (sensorAcc would reuse the old)
         sensor_acc(m, d)         # the accelerometer: R' (cacc_lin + w x v) at the site

@@ -1,0 +1,213 @@
+"""The per-physics-step kernel compiled with numba: one tick's substeps without the Python interpreter.
+
+What runs per physics step (twin/loop/schedule.py, "substeps") is the same as the reference
+:meth:`twin.loop.twin.Twin._substeps_python`, operation for operation:
+
+    base servo targets and feed-forward -> both steppers' torques (twin/drives/stepper.py, the load-angle or the
+    electrical model, slip bookkeeping) -> every n_truth: mj_kinematics and the truth poses -> the one physics step
+    with the accelerometer re-evaluated from the step's real motion (twin/sensors/specific_force.py) -> the raw
+    gyro/accel sample -> every n_enc: the encoder instant (time and the true joint angles, quantized by the
+    Python encoders after the call, which is where their random streams live).
+
+libmujoco is called through its C entry points (the addresses of ``mj_step``, ``mj_kinematics``, ``mj_comVel``,
+``mj_rnePostConstraint``, ``mj_sensorAcc``, passed in as integers) on ``MjModel._address`` / ``MjData._address``,
+and the mjData arrays (``ctrl``, ``qpos``, ``sensordata``, ...) are the numpy views the bindings hand out, so the
+kernel writes where MuJoCo reads. The call goes through a tiny LLVM intrinsic (an integer cast to a C function
+pointer), not a ctypes object baked into the function, so ``cache=True`` can keep the machine code on disk
+(``__pycache__`` next to this file): the first call in a fresh checkout compiles (a few seconds, docs/speed.md),
+later processes load it.
+
+Floating point: the kernel's arithmetic is written in the reference path's order and numba emits no fused
+multiply-add without fastmath (LLVM contracts only with the ``contract`` flag), so the two paths agree bit for bit
+(tests/unit/twin/test_kernel_equivalence.py). ``math.sin``/``math.cos`` are the C library's in both.
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+import os
+
+import mujoco
+import numpy as np
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
+
+# ------------------------------------------------------------------ libmujoco's entry points
+_ENTRY_POINTS = ("mj_step", "mj_kinematics", "mj_comVel", "mj_rnePostConstraint", "mj_sensorAcc")
+F_STEP, F_KINEMATICS, F_COMVEL, F_RNEPOST, F_SENSORACC = range(len(_ENTRY_POINTS))
+
+
+def _libmujoco() -> ctypes.CDLL:
+    """The libmujoco the bindings loaded (same file, so dlopen returns the same, already mapped library)."""
+    pkg = os.path.dirname(mujoco.__file__)
+    names = sorted(n for n in os.listdir(pkg) if n.startswith("libmujoco.so"))
+    if not names:
+        raise RuntimeError(f"no libmujoco.so* beside the mujoco package in {pkg}; the compiled kernel needs it "
+                           "(use the reference kernel: TwinConfig(kernel='python'))")
+    return ctypes.CDLL(os.path.join(pkg, names[-1]))
+
+
+_FN: np.ndarray | None = None
+
+
+def entry_points() -> np.ndarray:
+    """int64 addresses of the libmujoco functions the kernel calls, in the F_* order."""
+    global _FN
+    if _FN is None:
+        lib = _libmujoco()
+        _FN = np.array([ctypes.cast(getattr(lib, n), ctypes.c_void_p).value for n in _ENTRY_POINTS], dtype=np.int64)
+    return _FN
+
+
+@intrinsic
+def _call_md(typingctx, fn_addr, m_addr, d_addr):
+    """Call ``void f(const mjModel*, mjData*)`` at address fn_addr."""
+    sig = types.void(types.int64, types.int64, types.int64)
+
+    def codegen(context, builder, signature, args):
+        fa, ma, da = args
+        vp = ir.IntType(8).as_pointer()
+        fnty = ir.FunctionType(ir.VoidType(), [vp, vp])
+        fptr = builder.inttoptr(fa, fnty.as_pointer())
+        builder.call(fptr, [builder.inttoptr(ma, vp), builder.inttoptr(da, vp)])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+# ------------------------------------------------------------------ the stepper (twin/drives/stepper.py), same math
+#: AxisDrive parameters, one row per axis (AxisDrive.kernel_params)
+(P_IDEAL, P_ELECTRICAL, P_TEETH, P_KP, P_THOLD, P_WCORNER, P_CEMF, P_SLIP_PERIOD, P_NSUB, P_R, P_ISET, P_KM, P_VMAX,
+ P_DECAY, P_GAIN, P_DT, P_Q, P_V, P_APOS, P_ANL, N_PARAMS) = range(21)
+#: AxisDrive state, one row per axis (AxisDrive.kernel_state / kernel_load)
+S_SLIP, S_LOST, S_IA, S_IB, S_HAS_PREV, S_PREV_CMD, S_PREV_ROT, N_STATE = range(8)
+
+
+@njit(cache=True)
+def _electrical_torque(p, s, cmd_rad, rotor_rad):
+    """AxisDrive._electrical_torque (eqs 6.1-6.3), line for line."""
+    nr = p[P_TEETH]
+    if s[S_HAS_PREV] == 0.0:
+        prev_cmd, prev_rot = cmd_rad, rotor_rad
+    else:
+        prev_cmd, prev_rot = s[S_PREV_CMD], s[S_PREV_ROT]
+    s[S_HAS_PREV], s[S_PREV_CMD], s[S_PREV_ROT] = 1.0, cmd_rad, rotor_rad
+    n = int(p[P_NSUB])
+    km_w = p[P_KM] * (rotor_rad - prev_rot) / p[P_DT]
+    dc, dr = nr * (cmd_rad - prev_cmd) / n, nr * (rotor_rad - prev_rot) / n
+    cdc, sdc, cdr, sdr = math.cos(dc), math.sin(dc), math.cos(dr), math.sin(dr)
+    pc, pr = nr * prev_cmd + dc, nr * prev_rot + 0.5 * dr
+    cc, sc, cr, sr = math.cos(pc), math.sin(pc), math.cos(pr), math.sin(pr)
+    ia, ib, a, k, vm, i_set = s[S_IA], s[S_IB], p[P_DECAY], p[P_GAIN], p[P_VMAX], p[P_ISET]
+    for _ in range(n):
+        e_a, e_b = -km_w * sr, km_w * cr
+        v = (i_set * cc - a * ia) / k + e_a
+        v = vm if v > vm else (-vm if v < -vm else v)
+        ia = a * ia + k * (v - e_a)
+        v = (i_set * sc - a * ib) / k + e_b
+        v = vm if v > vm else (-vm if v < -vm else v)
+        ib = a * ib + k * (v - e_b)
+        cc, sc = cc * cdc - sc * sdc, sc * cdc + cc * sdc
+        cr, sr = cr * cdr - sr * sdr, sr * cdr + cr * sdr
+    s[S_IA], s[S_IB] = ia, ib
+    th = nr * rotor_rad
+    return p[P_KM] * (-ia * math.sin(th) + ib * math.cos(th))
+
+
+@njit(cache=True)
+def _actuate(p, s, cmd_rad, cmd_rate, ctrl, qpos, qvel):
+    """AxisDrive.actuate + nonlinear_torque, line for line."""
+    q, v, a_pos, a_nl = int(p[P_Q]), int(p[P_V]), int(p[P_APOS]), int(p[P_ANL])
+    if p[P_IDEAL] != 0.0:
+        qpos[q], qvel[v] = cmd_rad, cmd_rate
+        ctrl[a_pos] = qpos[q]
+        ctrl[a_nl] = 0.0
+        return
+    rotor, rotor_rate = qpos[q], qvel[v]
+    delta = cmd_rad - rotor - s[S_SLIP]
+    e = p[P_TEETH] * delta
+    if e > math.pi or e < -math.pi:
+        n = round(e / (2 * math.pi))
+        s[S_SLIP] += n * p[P_SLIP_PERIOD]
+        s[S_LOST] += 4 * abs(n)
+        delta -= n * p[P_SLIP_PERIOD]
+        e = p[P_TEETH] * delta
+    if p[P_ELECTRICAL] != 0.0:
+        torque = _electrical_torque(p, s, cmd_rad, rotor) - p[P_KP] * delta + p[P_CEMF] * cmd_rate
+    else:
+        w = abs(rotor_rate)
+        t_max = p[P_THOLD] if w <= p[P_WCORNER] else p[P_THOLD] * p[P_WCORNER] / w
+        torque = t_max * math.sin(e) - p[P_KP] * delta + p[P_CEMF] * cmd_rate
+    ctrl[a_nl] = torque
+    ctrl[a_pos] = cmd_rad - s[S_SLIP]
+
+
+# ------------------------------------------------------------------ the substeps
+@njit(cache=True)
+def substeps(fn, m_addr, d_addr, k0, k1, s0, t_s, h, inv_h, n_truth, n_enc,
+             ctrl, qfrc, qpos, qvel, qacc, sensordata, xpos, xquat,
+             b_act0, b_dof0, q_ref, ff,
+             px, pv, tx, tv, drv_p, drv_s,
+             g0, a0, raw, raw_t,
+             body_ids, truth_t, truth_pos, truth_quat, j,
+             v_scratch, reads, enc_buf, q_pan, q_tilt):
+    """Physics steps k0 .. k1-1 of a tick (Twin._substeps_python, operation for operation).
+
+    t_s is d.time before step k0 (the kernel advances its copy exactly as mj_step does, time += timestep); returns
+    (time after the last step, the truth part's next row, the number of encoder instants written to enc_buf
+    as rows (t_s, pan joint angle, tilt joint angle)).
+    """
+    nb = body_ids.shape[0]
+    nv = qvel.shape[0]
+    nsd = sensordata.shape[0]
+    n_read = 0
+    v0, v1 = v_scratch[0], v_scratch[1]
+    r0, r1 = reads[0], reads[1]
+    for k in range(k0, k1):
+        for i in range(6):
+            ctrl[b_act0 + i] = q_ref[k, i]
+            qfrc[b_dof0 + i] = ff[k, i]
+        _actuate(drv_p[0], drv_s[0], px[k], pv[k], ctrl, qpos, qvel)
+        _actuate(drv_p[1], drv_s[1], tx[k], tv[k], ctrl, qpos, qvel)
+        if k % n_truth == 0:
+            _call_md(fn[F_KINEMATICS], m_addr, d_addr)
+            truth_t[j] = t_s
+            for b in range(nb):
+                bid = body_ids[b]
+                for c in range(3):
+                    truth_pos[j, b, c] = xpos[bid, c]
+                for c in range(4):
+                    truth_quat[j, b, c] = xquat[bid, c]
+            j += 1
+        # twin/sensors/specific_force.py: mj_step, then the accelerometer from the step's real acceleration
+        for i in range(nv):
+            v0[i] = qvel[i]
+        _call_md(fn[F_STEP], m_addr, d_addr)
+        t_s = t_s + h
+        for i in range(nv):
+            v1[i] = qvel[i]
+            qacc[i] = (v1[i] - v0[i]) * inv_h
+            qvel[i] = v0[i]
+        _call_md(fn[F_RNEPOST], m_addr, d_addr)
+        _call_md(fn[F_SENSORACC], m_addr, d_addr)
+        for i in range(nsd):
+            r0[i] = sensordata[i]
+        for i in range(nv):
+            qvel[i] = v1[i]
+        _call_md(fn[F_COMVEL], m_addr, d_addr)
+        _call_md(fn[F_RNEPOST], m_addr, d_addr)
+        _call_md(fn[F_SENSORACC], m_addr, d_addr)
+        for i in range(nsd):
+            r1[i] = sensordata[i]
+            sensordata[i] = 0.5 * r0[i] + 0.5 * r1[i]
+        raw_t[k] = t_s - h
+        for c in range(3):
+            raw[k, c] = sensordata[g0 + c]
+            raw[k, 3 + c] = sensordata[a0 + c]
+        if (s0 + k + 1) % n_enc == 0:
+            enc_buf[n_read, 0] = (s0 + k + 1) * h
+            enc_buf[n_read, 1] = qpos[q_pan]
+            enc_buf[n_read, 2] = qpos[q_tilt]
+            n_read += 1
+    return t_s, j, n_read
