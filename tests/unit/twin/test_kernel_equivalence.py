@@ -58,6 +58,7 @@ def test_the_drive_variants_and_the_final_state_agree(overrides):
     for v in ("qpos", "qvel", "qacc", "ctrl", "sensordata", "qacc_warmstart"):
         assert np.array_equal(getattr(a.d, v), getattr(b.d, v)), v
     assert a.d.time == b.d.time
+    assert a.encoder_part.latest == b.encoder_part.latest        # angles and the time of the last encoder instant
     for axis in ("pan", "tilt"):
         da, db = a.drives[axis], b.drives[axis]
         assert (da.slip_offset_rad, da.lost_steps, da.phase_currents_a) == \
