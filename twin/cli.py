@@ -199,6 +199,10 @@ def cmd_run(a: argparse.Namespace) -> int:
     overrides = dict(parse_assignment(x) for x in a.set or [])
     if a.controller is not None and a.controller not in CONTROLLERS:
         raise UserError(f"unknown controller {a.controller!r}; available: {', '.join(CONTROLLERS)}")
+    from twin.loop.recorder import memory_check   # issue 12 sec. 4: refuse before starting what cannot fit
+    if (msg := memory_check(a.duration or s.duration_s, rrd=not a.no_rrd and seeds is None,
+                            processes=min(a.jobs or os.cpu_count() or 1, len(seeds)) if seeds else 1)):
+        raise UserError(msg)
     stamp = time.strftime("%Y%m%d-%H%M%S")
     out = Path(a.out) if a.out else Path("runs") / f"{s.name}-{stamp}"
     if not a.out:

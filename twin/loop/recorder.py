@@ -109,3 +109,42 @@ class Recorder:
 def _fine_bodies() -> tuple[str, ...]:
     from twin.loop.parts import TruthPart
     return TruthPart.FINE_BODIES
+
+
+# ------------------------------------------------------------------ long runs: what a run's memory will be
+#: Peak resident memory of ``ptz-twin run boat`` (the run, its hold baseline, metrics, CSV, plots), a straight line
+#: in the simulated duration, measured with /usr/bin/time -v at 60, 600 and 3600 s (docs/speed.md, "Long runs"):
+#: everything recorded is kept at full rate (ticks 20 Hz, truth 200 Hz, the MPU-6050's 500 Hz stream) because the
+#: metrics are computed on it, so memory is proportional to the duration and bounded by it.
+PEAK_BASE_BYTES = 360e6            # 376 MB at 60 s
+PEAK_PER_SIM_S_BYTES = 0.31e6      # 544 MB at 600 s
+#: extra when the rerun recording is written: rerun-sdk itself (468 MB at 60 s) and its column batches per second
+PEAK_RRD_BASE_BYTES = 90e6
+PEAK_PER_SIM_S_RRD_BYTES = 0.25e6
+#: margin on the estimate before a run is refused (the line's scatter between the measurements is below 10 %)
+PEAK_MARGIN = 1.25
+
+
+def peak_memory_bytes(duration_s: float, rrd: bool = True, processes: int = 1) -> float:
+    """Estimated peak resident memory [bytes] of ``processes`` runs of ``duration_s`` in parallel."""
+    per_s = PEAK_PER_SIM_S_BYTES + (PEAK_PER_SIM_S_RRD_BYTES if rrd else 0.0)
+    return processes * (PEAK_BASE_BYTES + (PEAK_RRD_BASE_BYTES if rrd else 0.0) + per_s * float(duration_s))
+
+
+def memory_check(duration_s: float, rrd: bool = True, processes: int = 1,
+                 available_bytes: float | None = None) -> str | None:
+    """One line refusing a run whose estimated peak memory (times PEAK_MARGIN) exceeds the available memory
+    (psutil's ``virtual_memory().available`` unless given); None when it fits."""
+    if available_bytes is None:
+        import psutil
+        available_bytes = float(psutil.virtual_memory().available)
+    need = PEAK_MARGIN * peak_memory_bytes(duration_s, rrd, processes)
+    if need <= available_bytes:
+        return None
+    per_s = PEAK_PER_SIM_S_BYTES + (PEAK_PER_SIM_S_RRD_BYTES if rrd else 0.0)
+    base = PEAK_BASE_BYTES + (PEAK_RRD_BASE_BYTES if rrd else 0.0)
+    fit = max(0.0, (available_bytes / (PEAK_MARGIN * processes) - base) / per_s)
+    par = f" x {processes} processes" if processes > 1 else ""
+    return (f"--duration {duration_s:g} s needs about {need / 1e9:.1f} GB of memory{par} (everything is recorded at "
+            f"full rate) but {available_bytes / 1e9:.1f} GB is available; the longest that fits is about "
+            f"{fit:.0f} s" + ("" if not rrd else " (--no-rrd saves the recording's share)"))
