@@ -274,6 +274,7 @@ class Twin:
         dpan.kernel_load(drv_s[0])
         dtilt.kernel_load(drv_s[1])
         if t_end != d.time:
+            self._check_stable(self.t_s)    # MuJoCo reset the data after a bad acceleration: that is the error
             raise RuntimeError(f"the compiled kernel's clock {t_end!r} s differs from MuJoCo's {d.time!r} s; "
                                "run with TwinConfig(kernel='python') (PTZ_TWIN_KERNEL=python)")
         eb = ka["enc_buf"]
