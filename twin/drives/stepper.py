@@ -31,6 +31,13 @@ from twin.plant.params import AxisDriveParams
 from controllers.models.tmc4361a import PositionRampGenerator, RampLimits, VelocityRampGenerator
 
 
+#: AxisDrive's constants as one float row for the compiled kernel (twin/loop/kernel.py), :meth:`AxisDrive.kernel_params`
+(P_IDEAL, P_ELECTRICAL, P_TEETH, P_KP, P_THOLD, P_WCORNER, P_CEMF, P_SLIP_PERIOD, P_NSUB, P_R, P_ISET, P_KM, P_VMAX,
+ P_DECAY, P_GAIN, P_DT, P_Q, P_V, P_APOS, P_ANL, N_PARAMS) = range(21)
+#: AxisDrive's per-step state as one float row, :meth:`AxisDrive.kernel_state` / :meth:`AxisDrive.kernel_load`
+S_SLIP, S_LOST, S_IA, S_IB, S_HAS_PREV, S_PREV_CMD, S_PREV_ROT, N_STATE = range(8)
+
+
 def ramp_limits(p: AxisDriveParams) -> RampLimits:
     """The TMC4361A registers of one axis' drive parameters (axis units)."""
     return RampLimits(vmax_rad_s=p.vmax_rad_s, amax_rad_s2=p.amax_rad_s2, dmax_rad_s2=p.dmax_rad_s2,
@@ -150,32 +157,28 @@ class AxisDrive:
     # ------------------------------------------------------------------ the compiled kernel's view (twin/loop/kernel.py)
     def kernel_params(self) -> np.ndarray:
         """The constants the compiled kernel needs, in its P_* order (twin/loop/kernel.py); after :meth:`bind`."""
-        from twin.loop import kernel as K
-        p = np.zeros(K.N_PARAMS)
-        p[K.P_IDEAL], p[K.P_ELECTRICAL] = float(self.ideal), float(self.electrical)
-        p[K.P_TEETH], p[K.P_KP], p[K.P_THOLD], p[K.P_WCORNER] = self.teeth, self.kp, self.t_hold, self.w_corner
-        p[K.P_CEMF], p[K.P_SLIP_PERIOD], p[K.P_NSUB], p[K.P_R] = (self.c_emf, self.slip_period_rad, self._n_sub,
-                                                                  self._r_ohm)
-        p[K.P_ISET], p[K.P_KM], p[K.P_VMAX], p[K.P_DECAY] = self._i_set, self._km, self._v_max, self._decay
-        p[K.P_GAIN], p[K.P_DT] = self._gain, self.dt_s
-        p[K.P_Q], p[K.P_V], p[K.P_APOS], p[K.P_ANL] = self._q, self._v, self._a_pos, self._a_nl
+        p = np.zeros(N_PARAMS)
+        p[P_IDEAL], p[P_ELECTRICAL] = float(self.ideal), float(self.electrical)
+        p[P_TEETH], p[P_KP], p[P_THOLD], p[P_WCORNER] = self.teeth, self.kp, self.t_hold, self.w_corner
+        p[P_CEMF], p[P_SLIP_PERIOD], p[P_NSUB], p[P_R] = self.c_emf, self.slip_period_rad, self._n_sub, self._r_ohm
+        p[P_ISET], p[P_KM], p[P_VMAX], p[P_DECAY] = self._i_set, self._km, self._v_max, self._decay
+        p[P_GAIN], p[P_DT] = self._gain, self.dt_s
+        p[P_Q], p[P_V], p[P_APOS], p[P_ANL] = self._q, self._v, self._a_pos, self._a_nl
         return p
 
     def kernel_state(self, s: np.ndarray) -> None:
         """Write the per-step state (slip offset, lost steps, phase currents, previous angles) into row ``s``."""
-        from twin.loop import kernel as K
-        s[K.S_SLIP], s[K.S_LOST], s[K.S_IA], s[K.S_IB] = self.slip_offset_rad, self.lost_steps, self.i_a, self.i_b
+        s[S_SLIP], s[S_LOST], s[S_IA], s[S_IB] = self.slip_offset_rad, self.lost_steps, self.i_a, self.i_b
         has = self._prev_cmd_rad is not None
-        s[K.S_HAS_PREV], s[K.S_PREV_CMD], s[K.S_PREV_ROT] = float(has), self._prev_cmd_rad if has else 0.0, \
+        s[S_HAS_PREV], s[S_PREV_CMD], s[S_PREV_ROT] = float(has), self._prev_cmd_rad if has else 0.0, \
             self._prev_rotor_rad
 
     def kernel_load(self, s: np.ndarray) -> None:
         """Take the state back from row ``s`` after the kernel ran (the inverse of :meth:`kernel_state`)."""
-        from twin.loop import kernel as K
-        self.slip_offset_rad, self.lost_steps = float(s[K.S_SLIP]), int(s[K.S_LOST])
-        self.i_a, self.i_b = float(s[K.S_IA]), float(s[K.S_IB])
-        self._prev_cmd_rad = float(s[K.S_PREV_CMD]) if s[K.S_HAS_PREV] else None
-        self._prev_rotor_rad = float(s[K.S_PREV_ROT])
+        self.slip_offset_rad, self.lost_steps = float(s[S_SLIP]), int(s[S_LOST])
+        self.i_a, self.i_b = float(s[S_IA]), float(s[S_IB])
+        self._prev_cmd_rad = float(s[S_PREV_CMD]) if s[S_HAS_PREV] else None
+        self._prev_rotor_rad = float(s[S_PREV_ROT])
 
     @property
     def phase_currents_a(self) -> tuple[float, float]:

@@ -77,11 +77,11 @@ def _call_md(typingctx, fn_addr, m_addr, d_addr):
 
 
 # ------------------------------------------------------------------ the stepper (twin/drives/stepper.py), same math
-#: AxisDrive parameters, one row per axis (AxisDrive.kernel_params)
-(P_IDEAL, P_ELECTRICAL, P_TEETH, P_KP, P_THOLD, P_WCORNER, P_CEMF, P_SLIP_PERIOD, P_NSUB, P_R, P_ISET, P_KM, P_VMAX,
- P_DECAY, P_GAIN, P_DT, P_Q, P_V, P_APOS, P_ANL, N_PARAMS) = range(21)
-#: AxisDrive state, one row per axis (AxisDrive.kernel_state / kernel_load)
-S_SLIP, S_LOST, S_IA, S_IB, S_HAS_PREV, S_PREV_CMD, S_PREV_ROT, N_STATE = range(8)
+# the rows' layouts (AxisDrive.kernel_params / kernel_state) belong to the drive
+from twin.drives.stepper import (N_PARAMS, N_STATE, P_ANL, P_APOS, P_CEMF, P_DECAY, P_DT, P_ELECTRICAL,  # noqa: E402,F401
+                                 P_GAIN, P_IDEAL, P_ISET, P_KM, P_KP, P_NSUB, P_Q, P_SLIP_PERIOD, P_TEETH, P_THOLD,
+                                 P_V, P_VMAX, P_WCORNER, S_HAS_PREV, S_IA, S_IB, S_LOST, S_PREV_CMD, S_PREV_ROT,
+                                 S_SLIP)
 
 
 @njit(cache=True)

@@ -116,8 +116,8 @@ def _fine_bodies() -> tuple[str, ...]:
 #: in the simulated duration, measured with /usr/bin/time -v at 60, 600 and 3600 s (docs/speed.md, "Long runs"):
 #: everything recorded is kept at full rate (ticks 20 Hz, truth 200 Hz, the MPU-6050's 500 Hz stream) because the
 #: metrics are computed on it, so memory is proportional to the duration and bounded by it.
-PEAK_BASE_BYTES = 360e6            # 376 MB at 60 s
-PEAK_PER_SIM_S_BYTES = 0.31e6      # 544 MB at 600 s
+PEAK_BASE_BYTES = 355e6            # line through 376 MB at 60 s and 1596 MB at 3600 s (544 MB at 600 s: 3 % below)
+PEAK_PER_SIM_S_BYTES = 0.345e6
 #: extra when the rerun recording is written: rerun-sdk itself (468 MB at 60 s) and its column batches per second
 PEAK_RRD_BASE_BYTES = 90e6
 PEAK_PER_SIM_S_RRD_BYTES = 0.25e6
