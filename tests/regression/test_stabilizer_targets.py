@@ -3,7 +3,8 @@
 (twin/evaluation/reachability.py), mean of seeds 0-4 as bench/bench_stabilizers.py reports them.
 
 The bench runs 60 s; these run 30 s (the statistics window starts after the 5 s transient either way) to keep
-`make test` inside its budget. Targets that the twin's hardware does not allow (the limit study, docs/limits.md)
+`make test` inside its budget, and without predictive's power-on self-calibration (24 s of still base before the
+scenario: it moves the absolute LOS, tests/integration/test_self_calibration_run.py, not the motion asserted here). Targets that the twin's hardware does not allow (the limit study, docs/limits.md)
 are asserted as what limits them: the oracle's figure or the floor, never a loosened number.
 """
 from __future__ import annotations
@@ -19,10 +20,13 @@ pytestmark = pytest.mark.slow
 
 SEEDS = (0, 1, 2, 3, 4)
 DURATION_S = 30.0
+NO_CAL = {"controller.calibration.enabled": False}
 
 
 def _mean(scenario, controller, key, duration_s=DURATION_S, baseline=False):
-    ms = [tr.run(scenario, controller, duration_s=duration_s, seed=k, baseline=baseline).metrics for k in SEEDS]
+    ov = NO_CAL if controller == "predictive" else {}
+    ms = [tr.run(scenario, controller, duration_s=duration_s, seed=k, baseline=baseline, overrides=ov).metrics
+          for k in SEEDS]
     return ms, float(np.mean([key(m) for m in ms]))
 
 
@@ -55,7 +59,8 @@ def test_shakespear_jitter_target_and_within_1_5x_of_the_oracle():
 def test_robot_arm_no_lost_steps_and_the_los_floor():
     """No lost steps; LOS within 1.5x of the oracle's; and nobody beats the geometric floor (the arm tips the
     desired horizon above the +20 deg stop: the 0.8 deg target is below that floor, docs/limits.md)."""
-    runs = {c: tr.run("robot-arm", c, duration_s=40.0, seed=0, baseline=False) for c in ("predictive", "oracle")}
+    runs = {c: tr.run("robot-arm", c, duration_s=40.0, seed=0, baseline=False,
+                      overrides=NO_CAL if c == "predictive" else {}) for c in ("predictive", "oracle")}
     m, mo = runs["predictive"].metrics, runs["oracle"].metrics
     assert _lost(m) == 0
     assert m["los_error_deg"]["rms"] <= 1.5 * mo["los_error_deg"]["rms"]
@@ -84,7 +89,7 @@ def test_shaker_tilt_sweep_never_worse_than_holding_or_the_thesis():
     worse = []
     for p in PITCHES_DEG:
         s = scenario_at(p)
-        m = tr.run(s, "predictive", duration_s=20.0, seed=0).metrics
+        m = tr.run(s, "predictive", duration_s=20.0, seed=0, overrides=NO_CAL).metrics
         mt = tr.run(s, "thesis", duration_s=20.0, seed=0, baseline=False).metrics
         los = m["los_error_deg"]["rms"]
         if not (los < m["los_error_hold_deg"]["rms"] and los <= mt["los_error_deg"]["rms"]):
