@@ -56,7 +56,7 @@ from controllers.core.validation import ParameterError
 
 SCENARIO_DIR = Path(__file__).resolve().parent
 _TOP = {"description", "duration_s", "seed", "controller", "base", "mount", "desired", "initial", "experiment",
-        "overrides"}
+        "overrides", "faults"}
 
 
 class ScenarioError(ParameterError):
@@ -78,6 +78,9 @@ class Scenario:
     experiment: Experiment | None = None
     overrides: dict[str, Any] = field(default_factory=dict)
     source: str = ""
+    #: ``[[faults]]``: validated fault objects (twin/faults/catalogue.py) once the twin has set the parser
+    #: (:func:`set_fault_parser`), else the checked tables
+    faults: tuple = ()
 
     def make_base(self, seed: int | None = None):
         """The base trajectory, its random sources drawn under ``seed`` (default: the scenario's seed; a ``seed``
@@ -101,6 +104,44 @@ class Scenario:
         ``start_dwell_s`` counts as a still start)."""
         return (float(self.base.get("start_still_s", 0.0)) + float(self.base.get("fade_in_s", 0.0))
                 + float(self.base.get("start_dwell_s", 0.0)))
+
+
+#: ``[[faults]]`` tables -> fault objects: set by twin/faults/catalogue.py on import (scenarios never import the
+#: twin, pyproject's import contracts); without it the tables are only checked for their shape here.
+_fault_parser = None
+
+
+def set_fault_parser(fn) -> None:
+    """``fn(table, where) -> fault``; raises a ParameterError that names ``where`` and the key."""
+    global _fault_parser
+    _fault_parser = fn
+
+
+def _parse_faults(where: str, faults: Any) -> tuple:
+    """``[[faults]]``: a list of tables, each with ``kind``, ``start_s``, ``duration_s`` and its kind's keys (user
+    units: *_deg, *_dps, *_g, *_s). Errors name the file, the entry's index and the key."""
+    if not isinstance(faults, list):
+        raise ScenarioError(f"{where}: faults must be a list of [[faults]] tables, got {faults!r}")
+    out = []
+    for i, table in enumerate(faults):
+        w = f"{where}: [[faults]] #{i}"
+        if not isinstance(table, dict):
+            raise ScenarioError(f"{w}: expected a table with kind, start_s, duration_s, ...; got {table!r}")
+        if not isinstance(table.get("kind"), str):
+            raise ScenarioError(f"{w}: missing or non-text key 'kind'")
+        for key in ("start_s", "duration_s"):
+            if key in table:
+                v = _num(f"{w} {key}", table[key])
+                if v < 0:
+                    raise ScenarioError(f"{w}: {key} = {v!r} is not allowed; expected >= 0 s")
+        if _fault_parser is None:
+            out.append(dict(table))
+            continue
+        try:
+            out.append(_fault_parser(table, w))
+        except ParameterError as e:
+            raise ScenarioError(str(e)) from None
+    return tuple(out)
 
 
 def _check_keys(where: str, d: dict, allowed: set[str]) -> None:
@@ -156,7 +197,8 @@ def parse(data: dict[str, Any], name: str, source: str = "") -> Scenario:
     return Scenario(name=name, description=str(data.get("description", "")), duration_s=duration, seed=seed,
                     controller=str(controller), base=base, lever_arm_frd_m=tuple(_num("lever", x) for x in lever),
                     desired_euler_rad=des, initial_pan_rad=pan0, initial_tilt_rad=tilt0, experiment=exp,
-                    overrides=flatten(overrides), source=source)
+                    overrides=flatten(overrides), source=source,
+                    faults=_parse_faults(source or name, data.get("faults", [])))
 
 
 def builtin_names() -> list[str]:

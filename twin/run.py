@@ -12,6 +12,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import shutil
+import tempfile
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -29,6 +32,7 @@ from twin.loop.twin import Twin, TwinConfig
 from twin.oracle import OracleTruth  # registers the 'oracle' controller
 from twin.drives.stepper import ramp_limits
 from twin.outputs.timeseries import write_timeseries_csv
+from twin.faults.inject import as_faults, with_base_faults
 
 
 
@@ -50,9 +54,27 @@ class RunResult:
     camera_frames: tuple[np.ndarray, np.ndarray] | None = None
 
     def write(self, out_dir: str | Path, rrd: bool | str | Path = True, plots: bool = True, spawn: bool = False) -> dict[str, Path]:
-        """metrics.json, timeseries.csv, PNG plots and (by default) recording.rrd into out_dir."""
+        """metrics.json, timeseries.csv, PNG plots and (by default) recording.rrd into out_dir.
+
+        Atomic per run: everything is written into a hidden temporary folder beside the files and renamed into place
+        at the end, so an interrupted write (Ctrl-C, an error) leaves none of this run's files, whole or half."""
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=".ptz-twin-write-", dir=out))
+        custom_rrd = None if (rrd is True or not rrd) else Path(rrd)
+        try:
+            written = self._write_files(tmp, rrd, plots, spawn, custom_rrd)
+            paths = {}
+            for key, p in written.items():
+                final = custom_rrd if (key == "recording" and custom_rrd is not None) else out / p.name
+                final.parent.mkdir(parents=True, exist_ok=True)
+                os.replace(p, final)
+                paths[key] = final
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+        return paths
+
+    def _write_files(self, out: Path, rrd, plots: bool, spawn: bool, custom_rrd: Path | None) -> dict[str, Path]:
         paths = {"metrics": out / "metrics.json", "timeseries": out / "timeseries.csv"}
         paths["metrics"].write_text(json.dumps(self.metrics, indent=2, allow_nan=False) + "\n")
         write_timeseries_csv(paths["timeseries"], self.ticks, self.diagnostics)
@@ -62,7 +84,7 @@ class RunResult:
                 paths[p.stem] = p
         if rrd or spawn:
             from twin.outputs.recording import write_recording
-            target = out / "recording.rrd" if rrd is True or not rrd else Path(rrd)
+            target = out / (custom_rrd.name if custom_rrd is not None else "recording.rrd")
             paths["recording"] = write_recording(target, self.ticks, self.fine, self.imu, self.meta, spawn=spawn,
                                                  camera_frames=self.camera_frames)
         return paths
@@ -108,8 +130,10 @@ def _truth_desired_fn(s: Scenario, twin: Twin) -> Callable[[float], tuple[float,
 
 def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *, duration_s: float | None = None,
         seed: int | None = None, overrides: dict[str, Any] | None = None, baseline: bool = True,
-        progress: Callable[[int, int], None] | None = None, camera_fps: float = 0.0) -> RunResult:
-    """Run a scenario; ``camera_fps`` > 0 also renders the camera's view for the recording (slower)."""
+        progress: Callable[[int, int], None] | None = None, camera_fps: float = 0.0,
+        faults: Any = None) -> RunResult:
+    """Run a scenario; ``camera_fps`` > 0 also renders the camera's view for the recording (slower). ``faults``
+    (twin/faults/: Fault objects or [[faults]] tables) are injected on top of the scenario's own."""
     s = scenario if isinstance(scenario, Scenario) else load(scenario)
     s = replace(s, duration_s=duration_s if duration_s is not None else s.duration_s,
                 seed=seed if seed is not None else s.seed, overrides={**s.overrides, **(overrides or {})})
@@ -117,8 +141,9 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
         raise OverrideError(f"duration_s = {s.duration_s!r} is not allowed; expected a finite number > 0")
     twin_o, ctrl_o = _split_overrides(s.overrides)
     cfg = twin_config(s, twin_o)
-    base = s.make_base()
-    twin = Twin(cfg, base, seed=s.seed)
+    fault_list = as_faults(s.faults, f"{s.name}: [[faults]]") + as_faults(faults or (), "faults")
+    base = with_base_faults(s.make_base(), fault_list)
+    twin = Twin(cfg, base, seed=s.seed, faults=fault_list)
     desired = _truth_desired_fn(s, twin)
     name = controller if isinstance(controller, str) else (getattr(controller, "name", type(controller).__name__)
                                                            if controller is not None else s.controller)
@@ -132,7 +157,8 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
     else:
         ctrl = controller
     meta = {"scenario": s.name, "seed": s.seed, "duration_s": s.duration_s, "controller": name,
-            "experiment": s.experiment.meta() if s.experiment else None, "base": base.describe()}
+            "experiment": s.experiment.meta() if s.experiment else None, "base": base.describe(),
+            "faults": [f.describe() for f in fault_list]}
     t0 = time.perf_counter()
     rec = twin.run(ctrl, s.duration_s, desired_fn=desired, progress=progress, camera_fps=camera_fps)
     wall = time.perf_counter() - t0

@@ -83,6 +83,15 @@ class AxisDrive:
         lat = self.latency_steps if latency_steps is None else int(latency_steps)
         self._pending.append((step_index + lat, float(target_rad_s)))
 
+    def reset_ramp(self) -> None:
+        """Fault hook (twin/faults/, drive_reset): the TMC4361A loses its ramp state and registers (XACTUAL,
+        VACTUAL, ACTUAL acceleration and VMAX to 0, pending writes lost). The step output stops where it is: the
+        rotor command keeps its current microstep position (the lost XACTUAL moves into ``rotor_offset_rad``)."""
+        self.rotor_offset_rad += self.ramp.x * self.ratio
+        self.ramp = type(self.ramp)(self.ramp.limits)
+        self._pending.clear()
+        self.last_target_rad_s = 0.0
+
     def plan(self, step_index: int, n: int) -> tuple[np.ndarray, np.ndarray]:
         """Rotor position and velocity commands for physics steps step_index .. step_index + n - 1.
 

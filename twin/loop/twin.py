@@ -67,8 +67,10 @@ class Twin:
     """The plant: model + drives + sensors, advanced one controller tick at a time (:meth:`observe`,
     :meth:`advance`) or recorded over a whole run (:meth:`run`)."""
 
-    def __init__(self, config: TwinConfig, base_trajectory, seed: int = 0):
+    def __init__(self, config: TwinConfig, base_trajectory, seed: int = 0, faults=()):
         self.config, self.base_trajectory = config, base_trajectory
+        from twin.faults.inject import as_faults
+        self.fault_specs = as_faults(faults)     # twin/faults/: injected at the parts' periods (reset() arms them)
         mc = config.model
         self.h = mc.loop.physics_dt_s
         self.schedule = Schedule.build(mc.loop, mc.drive.command_latency_s)
@@ -129,6 +131,38 @@ class Twin:
                                          self.qadr["tilt"])
         self.encoders = {"pan": self.encoder_part.pan, "tilt": self.encoder_part.tilt}
         self.parts.insert(-1, self.encoder_part)
+        self._arm_faults()
+
+    # ------------------------------------------------------------------ faults (twin/faults/), at the parts' periods
+    def _arm_faults(self) -> None:
+        """A fresh injector for this reset (its random stream from the seed) and its recorder part."""
+        self.faults = None
+        if self.fault_specs:
+            from twin.faults.inject import FaultInjector, FaultPart
+            self.faults = FaultInjector(self.fault_specs, self.seed, imu_params=self.config.imu,
+                                        imu_unit=self.imu.unit, physics_dt_s=self.h)
+            self.parts.append(FaultPart(self.faults))
+
+    def _faulty_inputs(self, imu: ImuChunk, enc: EncoderReading, t_s: float):
+        f = self.faults
+        return (imu, enc, t_s) if f is None else (f.imu(imu, t_s), f.encoders(enc, t_s), t_s)
+
+    def _send(self, command: Command, s0: int) -> None:
+        """The MCPU's command over I2C to the two TMC4361A (lost or late under an I2C / host / chip fault)."""
+        us = (command.pan_rate_rad_s, command.tilt_rate_rad_s)
+        if self.faults is None:
+            for dp, u in zip(self.drive_parts, us):
+                dp.drive.command(s0, u)
+            return
+        delay = self.faults.command_delay_steps(s0 * self.h, s0, self.schedule.n_latency)
+        for dp, u in zip(self.drive_parts, us):
+            extra = delay[dp.axis]
+            if extra is not None:
+                dp.drive.command(s0, u, latency_steps=dp.drive.latency_steps + extra)
+
+    def _drive_faults(self, t_s: float) -> None:
+        if self.faults is not None:
+            self.faults.drive_faults(t_s, self.drives, self.d.qfrc_applied, self.vadr)
 
     def _reset_state(self, pan0: float, tilt0: float) -> None:
         m, d = self.m, self.d
@@ -170,7 +204,7 @@ class Twin:
         """What the MCPU has at this tick: the MPU-6050 samples since the last tick, the latest encoder reading,
         the time. Idempotent within a tick (the IMU is read once)."""
         if self._inputs is None:
-            self._inputs = (self.imu_part.read(), self.encoder_part.latest, self.t_s)
+            self._inputs = self._faulty_inputs(self.imu_part.read(), self.encoder_part.latest, self.t_s)
         return self._inputs
 
     def advance(self, command: Command, mcu=None, recorder: Recorder | None = None) -> None:
@@ -182,10 +216,10 @@ class Twin:
         i, s0, h, n_tick = self.tick_index, self.step_index, self.h, self.n_tick
         t_i = s0 * h
         if mcu is None:
-            for dp, u in zip(self.drive_parts, (command.pan_rate_rad_s, command.tilt_rate_rad_s)):
-                dp.drive.command(s0, u)
+            self._send(command, s0)
         else:
             self._mcpu_messages.append((s0 + self.schedule.n_latency, command))
+        self._drive_faults(t_i)
         self.base_part.before_tick(t_i, h)
         if mcu is None:
             for dp in self.drive_parts:
@@ -280,10 +314,14 @@ class Twin:
             self.schedule = port.schedule
         self.imu_part.keep = True
         self._view = CameraView(self.m, camera_size, camera_fps) if camera_fps > 0 else None
+        if self.faults is not None:
+            self._check_restartable(port)
+        last = Command(0.0, 0.0)
         try:
             for i in range(n_ticks):
                 imu, enc, t_s = self.observe()
-                self.advance(port.step(imu, enc, t_s), mcu=port.mcu, recorder=rec)
+                last = self._mcpu_tick(port, imu, enc, t_s, last)
+                self.advance(last, mcu=port.mcu, recorder=rec)
                 rec.fine_tick(i, self.truth)
                 if progress is not None:
                     progress(i + 1, n_ticks)
@@ -294,6 +332,27 @@ class Twin:
         if frames_ is not None:
             rec.camera_frames = frames_
         return rec
+
+    def _mcpu_tick(self, port, imu, enc, t_s: float, last: Command) -> Command:
+        """The controller's step, or (a skipped tick, a restart's downtime) the last command again, which the
+        injector does not send; after a downtime the controller's state is reset first."""
+        f = self.faults
+        if f is not None:
+            if f.controller_down(t_s):
+                return last
+            if f.restart_due(t_s):
+                port.controller.reset(self.seed)
+                if port.mcu is not None:
+                    port.mcu.reset(self.seed)
+        return port.step(imu, enc, t_s)
+
+    def _check_restartable(self, port) -> None:
+        from twin.faults.catalogue import McpuRestart
+        if any(isinstance(x, McpuRestart) for x in self.fault_specs) and not callable(
+                getattr(port.controller, "reset", None)):
+            from controllers.core.validation import ParameterError
+            raise ParameterError(f"fault mcpu_restart needs a controller with reset(seed) (interface v2); "
+                                 f"{port.name!r} has none")
 
     def _check_stable(self, t_s: float) -> None:
         d = self.d
