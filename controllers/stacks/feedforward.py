@@ -18,6 +18,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
+from controllers.core import health
+from controllers.core.interface import Command, EncoderReading, ImuChunk
 from controllers.loops.pid import PidSettings, pan_pid_settings, tilt_pid_settings
 from controllers.stacks.thesis import ThesisStack, ThesisStackConfig, _desired_config
 from controllers.core.overrides import apply_overrides
@@ -118,7 +120,7 @@ class FeedforwardStack(ThesisStack):
     """``thesis-ff``: the thesis' stack + reference velocity feed-forward and dead-time prediction."""
 
     name = "thesis-ff"
-    EXTRA_SIGNALS = ("pan_ff_rate_rad_s", "tilt_ff_rate_rad_s")
+    EXTRA_SIGNALS = ("pan_ff_rate_rad_s", "tilt_ff_rate_rad_s") + health.SIGNALS
 
     def __init__(self, config: FeedforwardStackConfig | None = None) -> None:
         super().__init__(config if config is not None else FeedforwardStackConfig())
@@ -129,6 +131,55 @@ class FeedforwardStack(ThesisStack):
         self.laws = (FeedforwardLaw(self.loops.pan_pid, ff),
                      FeedforwardLaw(self.loops.tilt_pid, ff, (s.tilt_min_rad, s.tilt_max_rad)))
         self.ff_rates_rad_s = (0.0, 0.0)
+        self._health_reset()
+
+    # ------------------------------------------------------------------ survival (controllers/core/health.py)
+    def _health_reset(self) -> None:
+        """Guards fresh; the retained state (what survives a restart) kept: a warm start if it holds a calibration."""
+        self.retained = getattr(self, "retained", None) or health.RetainedState()
+        self._warm = self.retained.valid
+        self._restart_flag = False
+        self._imu_guard = health.ImuGuard()
+        self._enc_guard = health.EncoderGuard()
+        self._ticks = health.TickMonitor(self.period_s)
+        self._u_prev = self._u_prev2 = (0.0, 0.0)
+
+    def step(self, imu: ImuChunk, encoders: EncoderReading, t_s: float) -> Command:
+        """The thesis' tick on guarded inputs (module doc of controllers/core/health.py)."""
+        dt = self.period_s
+        if self._ticks.update(t_s) and self._ticks.t_prev is not None:
+            dt = self.period_s * 2          # a skipped tick: the axes moved for two periods
+        imu = self._imu_guard.filter(imu)
+        pred, extra = {"pan": math.nan, "tilt": math.nan}, {}
+        for i, a in enumerate(("pan", "tilt")):
+            last = self._enc_guard.accepted[a]
+            if last is not None:            # the last accepted reading moved at the commanded rate
+                pred[a] = last + self._u_prev[i] * dt
+                extra[a] = abs(self._u_prev[i] - self._u_prev2[i]) * dt
+        encoders, _ = self._enc_guard.filter(encoders, pred, wrap={"pan": True}, gate_extra_rad=extra)
+        if self._warm and math.isfinite(encoders.pan_rad):
+            est, r = self.estimator, self.retained
+            est.calibrating, est.calibration_still = False, True
+            est.gyro_bias_rad_s = list(r.gyro_bias_sensor_rad_s)
+            est._initialized = True                          # roll/pitch retained, not one accelerometer sample's
+            est._set_angles(r.roll_rad, r.pitch_rad)
+            if est._kalman is not None and r.filter_state is not None:
+                est._kalman.kf.x, est._kalman.kf.P = (a.copy() for a in r.filter_state)
+            est.yaw_rad = r.heading_now(encoders.pan_rad)
+            self._warm, self._restart_flag = False, True
+        cmd = super().step(imu, encoders, t_s)
+        est = self.estimator
+        if not est.calibrating:
+            self.retained.store(est.gyro_bias_rad_s, est.roll_rad, est.pitch_rad, est.yaw_rad, encoders.pan_rad)
+            if est._kalman is not None:
+                self.retained.filter_state = (est._kalman.kf.x.copy(), est._kalman.kf.P.copy())
+        d = cmd.diagnostics
+        d.update({k: float(v) for k, v in {**self._imu_guard.flags, **self._enc_guard.flags}.items()})
+        d["health_tick_late"], d["health_restart"] = float(self._ticks.late), float(self._restart_flag)
+        d["health_imu_filled_samples"] = float(self._imu_guard.filled)
+        self._restart_flag = False
+        self._u_prev2, self._u_prev = self._u_prev, (cmd.pan_rate_rad_s, cmd.tilt_rate_rad_s)
+        return cmd
 
     def _hold(self) -> tuple[float, float]:
         for law in self.laws:

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from controllers.core import health
 from controllers.core.interface import Command, EncoderReading, ImuChunk
 from controllers.core.overrides import apply_overrides
 from controllers.core.rotations import R_body_from_ned
@@ -39,6 +40,10 @@ from controllers.estimation.quaternion import QuaternionAttitude, QuaternionSett
 from controllers.pointing.reference import PanUnwrapper
 from controllers.models.ramp_inversion import RampModel, invert_interval, max_rate_step
 from controllers.registry import ControllerContext, UnknownControllerError, register
+
+#: the commanded joint rates stay inside the MPU-6050's +-250 deg/s range (80 %, like thesis-ff's limit,
+#: controllers/stacks/feedforward.py): a faster slew would saturate the gyro on a still base
+SLEW_LIMIT_RAD_S = math.radians(200.0)
 
 
 @dataclass(frozen=True)
@@ -153,7 +158,7 @@ class PredictiveStack:
     mcu = None
     signals = ("est_roll_rad", "est_pitch_rad", "est_yaw_rad", "pan_ref_rad", "tilt_ref_rad", "calibrating",
                "chassis_rate_x_rad_s", "chassis_rate_y_rad_s", "chassis_rate_z_rad_s", "tilt_ref_clamped",
-               "pan_offset_rad", "tilt_offset_rad")
+               "pan_offset_rad", "tilt_offset_rad") + health.SIGNALS
 
     def __init__(self, config: PredictiveStackConfig):
         self.config = config
@@ -179,6 +184,85 @@ class PredictiveStack:
         self._pan = PanUnwrapper()
         R = R_body_from_ned(c.desired_roll_rad, c.desired_pitch_rad, c.desired_yaw_rad).T
         self.axis_des_ned = R[:, 0]
+        self._health_reset()
+
+    # ------------------------------------------------------------------ survival (controllers/core/health.py)
+    def _health_reset(self) -> None:
+        """Guards fresh; the retained state (what survives a restart) kept: a warm start if it holds a calibration."""
+        self.retained = getattr(self, "retained", None) or health.RetainedState()
+        self._warm = self.retained.valid
+        self._imu_guard = health.ImuGuard()
+        self._enc_guard = health.EncoderGuard()
+        self._ticks = health.TickMonitor(self.config.period_s)
+        self._last: Command | None = None
+        self._measured = {"pan": True, "tilt": True}
+
+    def _health_inputs(self, imu: ImuChunk, encoders: EncoderReading, t_s: float) -> tuple[ImuChunk, EncoderReading]:
+        """The chunk cleaned, the encoders gated against the chip models (after _advance_models); a warm start
+        after a restart: the retained gyro bias and heading, no still calibration."""
+        self._ticks.update(t_s)
+        imu = self._imu_guard.filter(imu)
+        pred = {"pan": math.nan, "tilt": math.nan}
+        if self.q0 is not None:
+            pred = {a: self.models[a].x + self.q0[a] + self.offset[a] for a in ("pan", "tilt")}
+        encoders, self._measured = self._enc_guard.filter(encoders, pred, wrap={"pan": True})
+        if self._warm and math.isfinite(encoders.pan_rad):
+            self._warm_start(encoders.pan_rad)
+        return imu, encoders
+
+    def _warm_start(self, pan_rad: float) -> None:
+        est, r = self.estimator, self.retained
+        bx, by, bz = r.gyro_bias_sensor_rad_s
+        yaw = r.heading_now(pan_rad)
+        est.calibrating, est.calibration_still = False, True
+        est._initialized = True                          # the retained attitude, not one accelerometer sample's
+        if isinstance(est, QuaternionAttitude):
+            from controllers.estimation.quaternion import quat_from_R
+            est.bias = [bz, by, -bx]                     # sensor (X_s, Y_s, Z_s) -> FRD (Z_s, Y_s, -X_s)
+            est.q = quat_from_R(R_body_from_ned(r.roll_rad, r.pitch_rad, yaw).T)
+        else:
+            est.gyro_bias_rad_s = [bx, by, bz]
+            est._set_angles(r.roll_rad, r.pitch_rad)
+            est.yaw_rad = yaw
+        self._warm, self._restart_flag = False, True
+
+    def _slew_bounds(self, pan_rad: float) -> dict[str, tuple[float, float]]:
+        """Joint-rate bounds keeping the camera inside the gyro's range, from the latest chassis rate."""
+        w = self.history[-1][1] if self.history else np.zeros(3)
+        c, s = math.cos(pan_rad), math.sin(pan_rad)
+        wy, wz = -s * w[0] + c * w[1], w[2]               # the chassis rate in the pan frame: Rz(pan)^T w
+        b_pan, b_tilt = health.slew_bounds((wy, wz), SLEW_LIMIT_RAD_S)
+        return {"pan": b_pan, "tilt": b_tilt}
+
+    def _resync(self, a: str, meas: float) -> None:
+        """The gate found the axis persistently elsewhere: the encoder is the truth, the offset jumps to it."""
+        self.offset[a] = meas - (self.models[a].x + self.q0[a])
+
+    def _health_outputs(self, cmd: Command, t_s: float, calibrating: bool, pan_rad: float) -> Command:
+        """Slews inside the gyro's range; the retained state stored; the health flags published; while the chunk
+        held no sample (after the calibration) the last command and signals again instead of a stop."""
+        flags = {**self._imu_guard.flags, **self._enc_guard.flags, "health_tick_late": self._ticks.late,
+                 "health_restart": getattr(self, "_restart_flag", False)}
+        self._restart_flag = False
+        if self._last is not None and not calibrating and math.isnan(cmd.diagnostics.get("pan_ref_rad", 0.0)):
+            cmd = Command(self._last.pan_rate_rad_s, self._last.tilt_rate_rad_s,
+                          {**self._last.diagnostics, **{k: v for k, v in cmd.diagnostics.items()
+                                                        if math.isfinite(v)}})
+            self.pending.pop()                           # the chips get the last target again, not a stop
+            self._command(t_s, cmd.pan_rate_rad_s, cmd.tilt_rate_rad_s)
+        u = (cmd.pan_rate_rad_s, cmd.tilt_rate_rad_s)
+        if not calibrating:
+            bias = np.asarray(self.estimator.gyro_bias_sensor_rad_s if isinstance(self.estimator, QuaternionAttitude)
+                              else self.estimator.gyro_bias_rad_s)
+            d = cmd.diagnostics
+            self.retained.store(bias, d["est_roll_rad"], d["est_pitch_rad"], d["est_yaw_rad"], pan_rad)
+        diag = dict(cmd.diagnostics)
+        diag.update({k: float(v) for k, v in flags.items()})
+        diag["health_imu_filled_samples"] = float(self._imu_guard.filled)
+        out = Command(u[0], u[1], diag)
+        if not calibrating:
+            self._last = out
+        return out
 
     def _advance_models(self, t_s: float) -> None:
         while self.pending and self.pending[0][0] <= t_s:
@@ -208,6 +292,13 @@ class PredictiveStack:
         return m.x
 
     def step(self, imu: ImuChunk, encoders: EncoderReading, t_s: float) -> Command:
+        self._advance_models(t_s)
+        imu, encoders = self._health_inputs(imu, encoders, t_s)
+        cmd = self._step(imu, encoders, t_s)
+        d = cmd.diagnostics
+        return self._health_outputs(cmd, t_s, bool(d["calibrating"]), encoders.pan_rad)
+
+    def _step(self, imu: ImuChunk, encoders: EncoderReading, t_s: float) -> Command:
         c, p = self.config, self.config.predictive
         est = self.estimator
         quat = isinstance(est, QuaternionAttitude)
@@ -221,13 +312,15 @@ class PredictiveStack:
             calibrating = est.calibrating or est.accepted_samples == 0
             roll, pitch, yaw = est.roll_rad, est.pitch_rad, est.yaw_rad
             bias_s = np.asarray(est.gyro_bias_rad_s)
-        self._advance_models(t_s)
         meas = {"pan": self._pan.update(encoders.pan_rad), "tilt": encoders.tilt_rad}
         if self.q0 is None:
             self.q0 = dict(meas)
         k = min(1.0, c.period_s / p.offset_tau_s)
         for a in ("pan", "tilt"):                       # encoder - model: belt deflection, slip (slow, low-passed)
-            self.offset[a] += k * (meas[a] - (self.models[a].x + self.q0[a]) - self.offset[a])
+            if self._enc_guard.flags["health_drive_mismatch"] and self._measured[a]:
+                self._resync(a, meas[a])
+            elif self._measured[a]:                      # a rejected or missing reading leaves the offset
+                self.offset[a] += k * (meas[a] - (self.models[a].x + self.q0[a]) - self.offset[a])
         q = {a: self.models[a].x + self.q0[a] + self.offset[a] for a in ("pan", "tilt")}
         qd = {a: self.models[a].v for a in ("pan", "tilt")}
         qdd = {a: self.models[a].a for a in ("pan", "tilt")}
@@ -297,6 +390,7 @@ class PredictiveStack:
             m.advance_until(t_a)
             x_goal = goal[a] - self.q0[a] - self.offset[a]
             out[a], _ = invert_interval(m, x_goal, rate[a], c.period_s, self.dv_max[a])
+            out[a] = health.clamp(out[a], self._slew_bounds(q["pan"])[a])
         self._command(t_s, out["pan"], out["tilt"])
         return Command(out["pan"], out["tilt"], diag)
 

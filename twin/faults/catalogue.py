@@ -325,7 +325,7 @@ class EncoderStuck(Fault):
     LAYER = "encoder"
     DETECTED_BY = ("health_encoder_stuck",)
     duration_s: float = 0.5
-    axis: str = "pan"
+    axis: str = "both"
 
     def _check(self, o: str) -> None:
         _choice(o, "axis", self.axis, _AXES_BOTH)
@@ -349,9 +349,10 @@ class EncoderMissing(Fault):
 @register_fault("drive_obstruction")
 @dataclass(frozen=True)
 class DriveObstruction(Fault):
-    """An external torque on the axis (a hand, ice, a snagged cable) that stalls it: ``torque_nm`` on the joint,
-    camera side of the belt. Default 2 N m on tilt for 0.5 s: twice the stepper's holding torque at the axis
-    (0.2 N m x belt ratio 5, twin/plant/params.py), so the rotor slips (lost steps are this fault's effect)."""
+    """Something brakes the axis (ice in the bearing, a snagged cable, a hand): a dry friction of ``torque_nm`` on
+    the joint, camera side of the belt (MuJoCo's frictionloss on the joint for the window, on top of its own).
+    Default 2 N m on tilt for 0.5 s: twice the stepper's holding torque at the axis (0.2 N m x belt ratio 5,
+    twin/plant/params.py), so the axis stalls and the rotor slips (lost steps are this fault's effect)."""
 
     LAYER = "drive"
     DETECTED_BY = ("health_drive_mismatch",)
@@ -361,7 +362,7 @@ class DriveObstruction(Fault):
 
     def _check(self, o: str) -> None:
         _choice(o, "axis", self.axis, _AXES)
-        _number(o, "torque_nm", self.torque_nm, -1e3, 1e3)
+        _number(o, "torque_nm", self.torque_nm, 0.0, 1e3)
 
 
 @register_fault("drive_reset")

@@ -7,8 +7,8 @@ Per controller tick (twin/loop/twin.py), in the order of the loop (twin/loop/sch
 * MCPU: :meth:`controller_down` (a skipped tick, a restart's downtime: the controller is not called) and
   :meth:`restart_due` (its state is reset before the tick);
 * I2C: :meth:`command_delay_steps` per axis (None: the command is lost; else the extra latency in physics steps);
-* before the substeps: :meth:`drive_faults` (a chip reset, an obstruction torque on the joint's qfrc_applied,
-  which the kernel never writes for the gimbal's joints);
+* before the substeps: :meth:`drive_faults` (a chip reset; an obstruction as a dry friction on the joint,
+  MuJoCo's dof_frictionloss, which the constraint solver applies at every physics step);
 * publish: :class:`FaultPart` writes ``fault_<kind>`` (1 while a fault of that kind is active) into the ticks.
 
 Base faults (slam, fast turn) are not here: :func:`with_base_faults` composes them into the base trajectory
@@ -80,6 +80,7 @@ class FaultInjector:
         self._restarted: set[int] = set()
         self._chip_reset: set[int] = set()
         self._last_arrival = -1
+        self._friction0: dict[str, float] | None = None
         self.samples_lost = 0           # IMU samples that never reach the MCPU
         self.commands_lost = 0
 
@@ -238,9 +239,10 @@ class FaultInjector:
                         out[a] = None
         return out
 
-    def drive_faults(self, t_s: float, drives: dict, qfrc_applied, dof: dict[str, int]) -> None:
-        """Before the tick's physics steps: chip resets (once, at onset) and obstruction torques (held over the
-        tick, 0 outside the window)."""
+    def drive_faults(self, t_s: float, drives: dict, model, dof: dict[str, int]) -> None:
+        """Before the tick's physics steps: chip resets (once, at onset) and obstructions, a dry friction on the
+        joint (MuJoCo's dof_frictionloss, solved with the constraints at every physics step) for the ticks in the
+        window, the joint's own friction outside it."""
         for f in self._of(DriveReset):
             if f.active(t_s) and id(f) not in self._chip_reset:
                 self._chip_reset.add(id(f))
@@ -249,12 +251,22 @@ class FaultInjector:
                         drives[a].reset_ramp()
         obstructions = self._of(DriveObstruction)
         if obstructions:
-            torque = {"pan": 0.0, "tilt": 0.0}
+            if self._friction0 is None:
+                self._friction0 = {a: (float(model.dof_frictionloss[dof[a]]), model.dof_solref[dof[a]].copy(),
+                                       model.dof_solimp[dof[a]].copy()) for a in ("pan", "tilt")}
+            extra = {"pan": 0.0, "tilt": 0.0}
             for f in obstructions:
                 if f.active(t_s):
-                    torque[f.axis] += f.torque_nm
-            for a, tq in torque.items():
-                qfrc_applied[dof[a]] = tq
+                    extra[f.axis] += f.torque_nm
+            for a, tq in extra.items():
+                loss, solref, solimp = self._friction0[a]
+                j = dof[a]
+                model.dof_frictionloss[j] = loss + tq
+                # MuJoCo's friction is a soft constraint: with the default solref (0.02 s) it creeps at the drive's
+                # speed; a stall needs it stiff: time constant 2 physics steps (MuJoCo's lower bound), impedance
+                # 0.99-0.999 (measured: creep < 0.1 deg/s against the stalled stepper)
+                model.dof_solref[j] = (2.0 * self.h, 1.0) if tq else solref
+                model.dof_solimp[j] = (0.99, 0.999, 0.001, 0.5, 2.0) if tq else solimp
 
 
 class FaultPart:

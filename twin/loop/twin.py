@@ -137,6 +137,10 @@ class Twin:
     def _arm_faults(self) -> None:
         """A fresh injector for this reset (its random stream from the seed) and its recorder part."""
         self.faults = None
+        m = self.m
+        if not hasattr(self, "_dof_friction0"):      # the model's own joint friction (drive_obstruction changes it)
+            self._dof_friction0 = (m.dof_frictionloss.copy(), m.dof_solref.copy(), m.dof_solimp.copy())
+        m.dof_frictionloss[:], m.dof_solref[:], m.dof_solimp[:] = self._dof_friction0
         if self.fault_specs:
             from twin.faults.inject import FaultInjector, FaultPart
             self.faults = FaultInjector(self.fault_specs, self.seed, imu_params=self.config.imu,
@@ -162,7 +166,7 @@ class Twin:
 
     def _drive_faults(self, t_s: float) -> None:
         if self.faults is not None:
-            self.faults.drive_faults(t_s, self.drives, self.d.qfrc_applied, self.vadr)
+            self.faults.drive_faults(t_s, self.drives, self.m, self.vadr)
 
     def _reset_state(self, pan0: float, tilt0: float) -> None:
         m, d = self.m, self.d
