@@ -1,4 +1,4 @@
-"""``ptz-twin``: list, run and batch scenarios, identify the drives, reproduce the thesis.
+"""``ptz-twin``: list, run and batch scenarios, inject faults, identify the drives, reproduce the thesis.
 
 Errors the user can fix (unknown scenario, bad --set, unreadable file, a flag's value out of range, an output
 folder that is a file or not writable, a simulation that went unstable) print one line ``ptz-twin: error: ...`` on
@@ -303,6 +303,38 @@ def cmd_reproduce(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_faults(a: argparse.Namespace) -> int:
+    """Every fault of the catalogue alone on a scenario (twin/faults/campaign.py): faults.json + the table."""
+    if a.seed < 0:
+        raise UserError(f"--seed {a.seed}: expected an integer >= 0")
+    if a.start is not None and not (math.isfinite(a.start) and a.start >= 0):
+        raise UserError(f"--start {a.start:g}: expected a time >= 0 s")
+    out = Path(a.out) if a.out else Path("runs") / f"faults-{a.controller}-{time.strftime('%Y%m%d-%H%M%S')}"
+    _check_out_dir("--out" if a.out else "the default output folder", out)
+    from scenarios.loader import load
+    from twin.faults import campaign
+    from twin.faults.catalogue import fault_kinds
+    from twin.loop.twin import SimulationUnstableError
+    from twin.run import controllers
+    if a.controller not in controllers():
+        raise UserError(f"unknown controller {a.controller!r}; available: {', '.join(controllers())}")
+    load(a.scenario)
+    kinds = [k.strip() for k in a.kinds.split(",")] if a.kinds else None
+    unknown = [k for k in kinds or () if k not in fault_kinds()]
+    if unknown:
+        raise UserError(f"--kinds: unknown fault kind {unknown[0]!r}; available: {', '.join(fault_kinds())}")
+    say = (lambda k: None) if a.quiet else (lambda k: print(f"  {k} ...", file=sys.stderr, flush=True))
+    try:
+        rows = campaign.run_campaign(a.scenario, a.controller, seed=a.seed, kinds=kinds, start_s=a.start,
+                                     progress=say)
+    except SimulationUnstableError as e:      # the fault-free run itself
+        raise UserError(_unstable_message(e, {})) from None
+    paths = campaign.write(rows, out)
+    print(campaign.table(rows), end="")
+    print(f"ptz-twin faults  ->  {paths['json']}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="ptz-twin", description=__doc__.splitlines()[0])
     p.add_argument("--version", action="version", version=f"ptz-twin {_version()}")
@@ -331,6 +363,15 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--seed", type=int, default=0)
     i.add_argument("--out")
     i.set_defaults(func=cmd_identify)
+    f = sub.add_parser("faults", help="inject every fault of the catalogue alone; table + faults.json")
+    f.add_argument("--controller", default="predictive", help="controller name (default predictive)")
+    f.add_argument("--scenario", default="boat", help="scenario name or .toml path (default boat)")
+    f.add_argument("--seed", type=int, default=0)
+    f.add_argument("--kinds", help="comma list of fault kinds (default: the whole catalogue)")
+    f.add_argument("--start", type=float, help="fault start [s] (default: 2 s after the still start and fade-in)")
+    f.add_argument("--out", help="output folder (default runs/faults-<controller>-<time>/)")
+    f.add_argument("--quiet", action="store_true", help="no progress lines")
+    f.set_defaults(func=cmd_faults)
     q = sub.add_parser("reproduce", help="run the thesis' experiments and write a side-by-side report")
     q.add_argument("--out")
     q.add_argument("--quick", action="store_true", help="shorter runs (for tests)")

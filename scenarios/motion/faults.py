@@ -3,9 +3,10 @@
 Both are added to the inner trajectory's DOFs with exact derivatives, outside the physics kernel (the base servo
 samples the trajectory at its nodes, twin/loop/parts.py):
 
-* slam: down(t) += -A exp(-tau^2 / (2 s^2)), tau = t - t_mid, s = duration / 8, A = peak s^2, so the upward
-  acceleration -down'' = peak (1 - tau^2/s^2) exp(-tau^2/(2 s^2)) peaks at ``peak`` at t_mid, and position and
-  velocity return to the inner motion's (a kick and a rebound; cut at +-4 s, where exp(-8) = 3e-4 of the peak);
+* slam: down(t) += A exp(-tau^2 / (2 s^2)), tau = t - t_mid, s = duration / 12, A = peak s^2: the base drops by A
+  into the water and is thrown back, its upward acceleration -down'' = peak (1 - tau^2/s^2) exp(-tau^2/(2 s^2))
+  peaking at ``peak`` at t_mid (the lowest point; 0.45 peak downward at tau = +-sqrt(3) s), and position and
+  velocity return to the inner motion's (a kick and a rebound; cut at +-6 s, where exp(-18) = 2e-8 of the peak);
 * turn: yaw(t) += angle e(t) with e the minimum-jerk ramp 10 u^3 - 15 u^4 + 6 u^5, u = (t - start) / duration,
   whose rate peaks at 1.875 angle / duration (u = 1/2); the heading stays turned.
 """
@@ -22,14 +23,14 @@ from scenarios.motion.fade import quintic_envelope
 def slam_down_m(t_s: np.ndarray, start_s: float, duration_s: float, peak_m_s2: float):
     """(x, x', x'') of the slam's down displacement [m, m/s, m/s^2] (module doc)."""
     t = np.asarray(t_s, dtype=float)
-    s = duration_s / 8.0
+    s = duration_s / 12.0
     tau = t - (start_s + 0.5 * duration_s)
-    inside = np.abs(tau) <= 4.0 * s
+    inside = np.abs(tau) <= 6.0 * s
     g = np.where(inside, np.exp(-0.5 * (tau / s) ** 2), 0.0)
     a = peak_m_s2 * s * s
-    x = -a * g
-    xd = a * tau / (s * s) * g
-    xdd = a * (1.0 / (s * s) - tau * tau / s ** 4) * g
+    x = a * g
+    xd = -a * tau / (s * s) * g
+    xdd = a * (tau * tau / s ** 4 - 1.0 / (s * s)) * g
     return x, xd, xdd
 
 

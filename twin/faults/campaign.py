@@ -10,7 +10,8 @@ after the scenario's still start and fade-in):
   recovery means the error is of the size it would have been without the fault. None: never recovered;
 * ``lost_steps``: pan + tilt lost steps beyond the fault-free run's;
 * ``detected``: one of the kind's ``DETECTED_BY`` diagnostics (controllers/core/health.py) was set from the
-  fault's start until the recovery window's end;
+  fault's start until the recovery window's end, and not in the fault-free run over the same window (those are
+  listed as ``false_alarm_signals`` and do not count);
 * ``finite``: no value of the ticks, the truth or the controller's diagnostics is non-finite where the fault-free
   run's is finite (NaN never flows out; a controller's NaN-by-design markers, e.g. no reference while calibrating,
   are the fault-free run's too);
@@ -23,7 +24,7 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
+import secrets
 from dataclasses import replace
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -95,14 +96,19 @@ def evaluate(result, reference, fault) -> dict[str, Any]:
     tt = np.asarray(result.ticks["t_s"], dtype=float)
     win = (tt >= fault.start_s) & (tt <= t_end + RECOVERY_WINDOW_S)
     flags = [k for k in type(fault).DETECTED_BY if k in result.diagnostics]
-    detected = any(bool(np.nan_to_num(np.asarray(result.diagnostics[k])[win]).max(initial=0.0) > 0.5)
-                   for k in flags)
+    ttr = np.asarray(reference.ticks["t_s"], dtype=float)
+    win_r = (ttr >= fault.start_s) & (ttr <= t_end + RECOVERY_WINDOW_S)
+
+    def raised(r, k, w):
+        return bool(np.nan_to_num(np.asarray(r.diagnostics[k], dtype=float)[w]).max(initial=0.0) > 0.5)
+    false_alarms = [k for k in flags if k in reference.diagnostics and raised(reference, k, win_r)]
+    detected = any(raised(result, k, win) for k in flags if k not in false_alarms)
     cmd = np.abs(np.concatenate([np.asarray(result.ticks[f"{a}_cmd_rad_s"], dtype=float) for a in ("pan", "tilt")]))
     bad = _new_nonfinite(result, reference)
     return {"kind": fault.kind, "start_s": fault.start_s, "end_s": t_end,
             "peak_los_error_deg": peak if math.isfinite(peak) else None,
             "recovery_s": recovery, "lost_steps": lost(result) - lost(reference), "detected": detected,
-            "finite": not bad, "nonfinite_signals": bad,
+            "finite": not bad, "nonfinite_signals": bad, "false_alarm_signals": false_alarms,
             "max_cmd_dps": float(np.degrees(np.nanmax(cmd))) if cmd.size else None,
             "reference_los_rms_deg": ref_rms if math.isfinite(ref_rms) else None,
             "threshold_deg": thr if math.isfinite(thr) else None, "fault": fault.describe()}
@@ -182,9 +188,9 @@ def atomic_write_text(path: Path, text: str) -> None:
     """Write to a temporary name beside ``path`` and rename it into place (no half-written file, ever)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
     try:
-        with os.fdopen(fd, "w") as fh:
+        with open(tmp, "x") as fh:               # the umask's permissions, like any file the CLI writes
             fh.write(text)
         os.replace(tmp, path)
     except BaseException:

@@ -27,6 +27,7 @@ from controllers.core.validation import ParameterError
 
 G0_M_S2 = 9.80665            # standard gravity: the unit of the *_g keys (the MPU-6050's g, RM-MPU-6000A)
 MAX_FAULT_TIME_S = 1.0e6     # assumption: only rejects garbage
+TIME_TOL_S = 1e-9            # window edges: a tick at 0.1 + 0.05 s is outside a 50 ms window from 0.1 s
 
 
 def _fail(owner: str, name: str, value: Any, expected: str) -> ParameterError:
@@ -77,7 +78,8 @@ class Fault:
         return self.start_s + self.duration_s
 
     def active(self, t_s: float) -> bool:
-        return self.start_s <= t_s < self.end_s
+        """start_s <= t < end_s, to 1 ns (tick times are step counts times the physics step)."""
+        return self.start_s - TIME_TOL_S <= t_s < self.end_s - TIME_TOL_S
 
     def describe(self) -> dict[str, Any]:
         return {"kind": self.KIND, **dataclasses.asdict(self)}
@@ -442,14 +444,15 @@ class McpuRestart(Fault):
 @register_fault("base_slam")
 @dataclass(frozen=True)
 class BaseSlam(Fault):
-    """A vertical shock of the base (hull slamming): the base's down position follows -A exp(-tau^2 / (2 s^2)),
-    tau from the window's middle, s = duration_s / 8, A = peak_m_s2 s^2, so its upward acceleration peaks at
-    ``peak_m_s2`` and position and velocity return to the sea's. Assumption: 3 g, 80 ms (main lobe ~20 ms; see
-    :class:`ImuAccelShock` for the sources)."""
+    """A vertical shock of the base (hull slamming): the base drops into the water and is thrown back, its down
+    position + A exp(-tau^2 / (2 s^2)), tau from the window's middle, s = duration_s / 12, A = peak_m_s2 s^2, so
+    its upward acceleration peaks at ``peak_m_s2`` (scenarios/motion/faults.py) and position and velocity return
+    to the sea's. Assumption: 3 g, 0.12 s (s = 10 ms, a ~20 ms main lobe; see :class:`ImuAccelShock` for the
+    sources)."""
 
     LAYER = "base"
     DETECTED_BY = ("health_accel_shock",)
-    duration_s: float = 0.08
+    duration_s: float = 0.12
     peak_m_s2: float = 3.0 * G0_M_S2
 
     def _check(self, o: str) -> None:

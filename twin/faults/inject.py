@@ -26,7 +26,8 @@ from scenarios.seeding import stream
 from twin.faults.catalogue import (BaseFastTurn, BaseSlam, DriveObstruction, DriveReset, EncoderMissing,
                                    EncoderSpike, EncoderStuck, Fault, I2cCommandLost, I2cLatencyJitter,
                                    ImuAccelShock, ImuBiasStep, ImuChunkDrop, ImuFifoOverflow, ImuGyroShock,
-                                   ImuStuck, ImuTemperatureRamp, McpuRestart, TickOverrun, fault_from_table)
+                                   ImuStuck, ImuTemperatureRamp, McpuRestart, TickOverrun, TIME_TOL_S,
+                                   fault_from_table)
 from twin.sensors.imu_fifo import Mpu6050Fifo
 
 _COUNTS_MAX, _COUNTS_MIN = 32767, -32768
@@ -108,16 +109,16 @@ class FaultInjector:
                 return ImuChunk.empty()
         stalled = any(f.active(t_s) for f in self._of(ImuFifoOverflow))
         if stalled or self._fifo_holding:
+            n0 = self.fifo.frames_lost
             for c in self._carry + [chunk]:
                 self.fifo.push(c.t_s, c.gyro_rad_s, c.accel_m_s2)
             self._carry.clear()
+            self.samples_lost += self.fifo.frames_lost - n0     # the oldest frames, overwritten
             if stalled:
                 self._fifo_holding = True
                 return ImuChunk.empty()
-            n0 = self.fifo.frames_lost
             t, g, a = self.fifo.read()
             self._fifo_holding = False
-            self.samples_lost += self.fifo.frames_lost - n0
             return ImuChunk(t, g, a)
         return self._with_carry(chunk)
 
@@ -138,7 +139,7 @@ class FaultInjector:
         g, a = g0.copy(), a0.copy()
         touched = False
         for f in self.faults:
-            m = (t >= f.start_s) & (t < f.end_s)
+            m = (t >= f.start_s - TIME_TOL_S) & (t < f.end_s - TIME_TOL_S)
             if not m.any():
                 continue
             if isinstance(f, ImuStuck):
@@ -210,7 +211,7 @@ class FaultInjector:
     def restart_due(self, t_s: float) -> bool:
         """True once, at the first tick after a restart's downtime: reset the controller before it runs."""
         for f in self._of(McpuRestart):
-            if t_s >= f.end_s and id(f) not in self._restarted:
+            if t_s >= f.end_s - TIME_TOL_S and id(f) not in self._restarted:
                 self._restarted.add(id(f))
                 return True
         return False
