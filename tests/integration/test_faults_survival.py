@@ -1,0 +1,73 @@
+"""Survival (issue 13): predictive and thesis-ff recover from faults within 2 s of their end, by seed.
+
+A short boat (sea state 4, beam seas, the default scenario's mount) with a 2.5 s still start and a 2 s fade-in, the
+fault 2 s later; recovery is judged against the same run without the fault (twin/faults/campaign.py). The whole
+catalogue x both controllers on the default boat is tests/regression/test_faults_matrix.py (slow)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from twin.faults.campaign import RECOVERY_WINDOW_S, run_campaign
+
+SHORT_BOAT = """description = "boat, short still start (tests)"
+duration_s = 12.0
+[base]
+kind = "boat"
+start_still_s = 2.5
+fade_in_s = 2.0
+sea_state = 4
+wave_heading_deg = 90.0
+[mount]
+lever_arm_frd_m = [1.0, 0.0, -3.0]
+[desired]
+pitch_deg = -5.0
+"""
+#: the kinds that broke a controller before its guards (encoder NaN crashed predictive, a spike made thesis-ff
+#: slew at 200 deg/s, saturated gyro samples threw predictive 14 deg off, a restart re-ran the 2 s calibration)
+KINDS = {"predictive": ("encoder_missing", "imu_gyro_shock", "mcpu_restart"),
+         "thesis-ff": ("encoder_spike", "mcpu_restart")}
+SLEW_LIMIT_DPS = 200.0
+
+
+@pytest.fixture(scope="module")
+def scenario(tmp_path_factory):
+    p = tmp_path_factory.mktemp("faults") / "short-boat.toml"
+    p.write_text(SHORT_BOAT)
+    return str(p)
+
+
+@pytest.mark.parametrize("controller", ["predictive", "thesis-ff"])
+def test_recovers_within_2_s_with_no_nan_and_no_lost_steps(scenario, controller):
+    rows = run_campaign(scenario, controller, seed=1, kinds=KINDS[controller])
+    for r in rows:
+        assert not r.get("error"), r
+        assert r["finite"], (r["kind"], r["nonfinite_signals"])
+        assert r["recovery_s"] is not None and r["recovery_s"] <= RECOVERY_WINDOW_S, r
+        assert r["lost_steps"] == 0, r
+        assert r["max_cmd_dps"] <= SLEW_LIMIT_DPS + 1e-9, r
+        assert r["detected"], (r["kind"], r["false_alarm_signals"])
+        assert r["peak_los_error_deg"] < 3.0 * r["threshold_deg"], r
+
+
+def test_the_thesis_stack_passes_a_spike_to_its_pid(scenario):
+    """The thesis' stack has no guards (it stays as the thesis describes it): it detects nothing."""
+    rows = run_campaign(scenario, "thesis", seed=1, kinds=("encoder_spike",))
+    assert not rows[0]["detected"] and rows[0]["finite"]
+    assert rows[0]["max_cmd_dps"] > 2 * 5.0          # the spike goes through the PID: a jump of the command
+
+
+def test_faults_are_recorded_per_kind(scenario):
+    from twin.faults import make_fault
+    from twin.run import run
+    f = make_fault("tick_overrun", start_s=6.5, duration_s=0.1)
+    r = run(scenario, "thesis-ff", duration_s=7.0, seed=0, baseline=False, faults=[f])
+    on = r.ticks["fault_tick_overrun"]
+    t = r.ticks["t_s"]
+    np.testing.assert_allclose(t[on > 0], [6.5, 6.55])
+    late = r.diagnostics["health_tick_late"]
+    assert late[np.isclose(t, 6.6)][0] == 1.0 and late.sum() == 1.0   # 3 periods since the tick at 6.45 s
+    assert r.meta["faults"][0]["kind"] == "tick_overrun"
+    assert not math.isnan(r.diagnostics["health_tick_late"][-1])

@@ -1,0 +1,49 @@
+"""The whole fault catalogue x predictive / thesis-ff on the default boat (issue 13's target), by seed. Slow: 2 x 19
+runs of 18 s (~6 min on a free core).
+
+Target: every fault recovered within 2 s after it ends (LOS error back within 2x the fault-free run's RMS), no NaN
+anywhere, slews bounded (thesis-ff: its 200 deg/s limit; predictive: the camera's own rate inside the gyro's range,
+so its joint may follow a base that turns faster), no lost steps except under the stall. The misses are marked
+xfail(strict) with their physical reason, so that a fix shows up as an XPASS."""
+from __future__ import annotations
+
+import pytest
+
+from twin.faults.campaign import RECOVERY_WINDOW_S, run_campaign
+from twin.faults.catalogue import fault_kinds
+
+pytestmark = pytest.mark.slow
+
+#: (controller, kind) -> why it does not meet the target (docs/faults.md)
+KNOWN_MISSES = {
+    ("predictive", "imu_bias_step"): "the bias' integral stays: heading has no reference (eq. 4.29) and the "
+                                     "quaternion filter's tilt correction is slow by design (k_p 0.01 1/s)",
+    ("thesis-ff", "imu_bias_step"): "the bias' integral stays in heading (no reference, eq. 4.29); the Kalman "
+                                    "removes the tilt part with its 4.4 s time constant",
+    ("thesis-ff", "base_fast_turn"): "the 200 deg/s joint slew limit cannot follow a 300 deg/s turn; the camera "
+                                     "spins at ~100 deg/s with ~3 g centripetal on the mast and the Kalman's tilt "
+                                     "error decays with 4.4 s",
+}
+_cache: dict[str, list[dict]] = {}
+
+
+def _rows(controller: str) -> dict[str, dict]:
+    if controller not in _cache:
+        _cache[controller] = run_campaign("boat", controller, seed=0)
+    return {r["kind"]: r for r in _cache[controller]}
+
+
+@pytest.mark.parametrize("kind", fault_kinds())
+@pytest.mark.parametrize("controller", ["predictive", "thesis-ff"])
+def test_every_fault_is_survived(controller, kind, request):
+    why = KNOWN_MISSES.get((controller, kind))
+    if why:
+        request.applymarker(pytest.mark.xfail(reason=why, strict=True))
+    r = _rows(controller)[kind]
+    assert not r.get("error"), r
+    assert r["finite"], r["nonfinite_signals"]
+    if controller == "thesis-ff":
+        assert r["max_cmd_dps"] <= 200.0 + 1e-9
+    if kind != "drive_obstruction":
+        assert r["lost_steps"] == 0
+    assert r["recovery_s"] is not None and r["recovery_s"] <= RECOVERY_WINDOW_S, r
