@@ -8,7 +8,8 @@ cheaper per row than ``log`` (docs/api_notes.md sec. 7). Entities (timeline ``si
   0.5 m Arrows3D from the camera at 20 Hz; ``world/camera/image``: JPEG frames (optional).
 * ``plots/pan|tilt/{ref,encoder,true}`` [deg], ``plots/los_error_deg``, ``plots/roll_error_deg``,
   ``plots/imu/gyro`` [deg/s] and ``plots/imu/accel`` [m/s^2] (3 series each, sensor axes X_s, Y_s, Z_s),
-  ``plots/estimate|truth/{roll,pitch,yaw}`` [deg], ``plots/cmd/{pan,tilt}`` [deg/s], ``plots/lost_steps/{pan,tilt}``.
+  ``plots/estimate|truth/{roll,pitch,yaw}`` [deg], ``plots/cmd/{pan,tilt}`` [deg/s], ``plots/lost_steps/{pan,tilt}``,
+  ``plots/faults/<kind>`` (1 while an injected fault is active) and the text log ``faults`` (starts and ends).
   A series with no finite sample (e.g. no reference exposed by the controller) is not written.
 """
 from __future__ import annotations
@@ -87,6 +88,8 @@ def _blueprint(with_image: bool) -> rrb.Blueprint:
                     ts(origin="/plots", contents=["/plots/estimate/**", "/plots/truth/**"], name="estimate vs truth"),
                     ts(origin="/plots/cmd", name="command [deg/s]"),
                     ts(origin="/plots/lost_steps", name="lost steps"),
+                    ts(origin="/plots/faults", name="faults"),
+                    rrb.TextLogView(origin="/faults", name="fault log"),
                     rrb.TextDocumentView(origin="/run_info", name="run info"),
                 ),
                 row_shares=[2, 2, 2, 3],
@@ -176,6 +179,24 @@ def _log_series(w: _Writer, ticks: Mapping[str, Any], fine: Mapping[str, Any], i
             w.series(f"plots/truth/{name}", t, np.degrees(truth[:, i]), names=[f"true {name}"], colors=[_RGB["truth"]])
 
 
+def _log_faults(rec: rr.RecordingStream, w: _Writer, ticks: Mapping[str, Any]) -> None:
+    """``plots/faults/<kind>``: 1 while a fault of that kind is active (twin/faults/); ``faults``: a text log line
+    at each start and end."""
+    t = _arr(ticks, "t_s")
+    if t is None:
+        return
+    for key in sorted(k for k in ticks if k.startswith("fault_")):
+        on = _arr(ticks, key)
+        kind = key[len("fault_"):]
+        w.series(f"plots/faults/{kind}", t, on, names=[kind], colors=[(220, 60, 60)])
+        edges = np.flatnonzero(np.diff(np.r_[0.0, np.nan_to_num(on)]) != 0)
+        for i in edges:
+            rec.set_time(TIMELINE, duration=float(t[i]))
+            rec.log("faults", rr.TextLog(f"{kind} {'starts' if on[i] > 0 else 'ends'}",
+                                         level=rr.TextLogLevel.WARN if on[i] > 0 else rr.TextLogLevel.INFO))
+    rec.reset_time()
+
+
 def _check_frames(camera_frames: tuple[Any, Any]) -> tuple[np.ndarray, np.ndarray]:
     t_frames, frames = np.asarray(camera_frames[0], dtype=float), np.asarray(camera_frames[1])
     if frames.ndim != 4 or frames.shape[-1] != 3 or frames.dtype != np.uint8 or frames.shape[0] != t_frames.size:
@@ -233,6 +254,7 @@ def write_recording(path: str | Path, ticks: Mapping[str, Any], fine: Mapping[st
                                             media_type=rr.MediaType.MARKDOWN), static=True)
         _log_world(rec, ticks, fine)
         _log_series(_Writer(rec), ticks, fine, imu)
+        _log_faults(rec, _Writer(rec), ticks)
         if checked_frames is not None:
             _log_frames(rec, *checked_frames, jpeg_quality)
     finally:
