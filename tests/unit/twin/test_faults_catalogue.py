@@ -134,11 +134,23 @@ def test_temperature_ramp_is_a_triangle_through_the_units_tempco():
     tc = (0.02 * DEG, -0.01 * DEG, 0.03 * DEG)
     unit = Mpu6050Unit(gyro_bias_tempco_rad_s_per_c=tc)
     f = make_fault("imu_temperature_ramp", start_s=0.0, duration_s=0.096, rate_c_per_s=50.0)
-    o = _injector(f, unit=unit).imu(_chunk(1, noise=False), 0.05)    # samples 0 .. 0.048 s: rising half
-    c = _chunk(1, noise=False)
-    d_t = 50.0 * c.t_s                                              # deg C above the start
-    want = d_t[:, None] * np.array(tc)
-    assert np.abs(o.gyro_rad_s - c.gyro_rad_s - want).max() <= 0.5 * P.gyro_lsb_rad_s + 1e-15
+    inj = _injector(f, unit=unit)
+    for i in (1, 2):                                                 # rising half, then falling half and after
+        c = _chunk(i, noise=False)
+        o = inj.imu(c, i * TICK)
+        d_t = 50.0 * np.clip(np.minimum(c.t_s, 0.096 - c.t_s), 0.0, None)   # deg C above the start: a triangle
+        want = d_t[:, None] * np.array(tc)
+        assert np.abs(o.gyro_rad_s - c.gyro_rad_s - want).max() <= 0.5 * P.gyro_lsb_rad_s + 1e-15
+
+
+def test_a_late_tick_and_jitter_never_reorder_the_commands():
+    """I2C is serial: a message never overtakes the one before (a 45 ms late tick plus 20 ms of jitter would)."""
+    for seed in range(30):                                 # the jitter differs by seed: some would overtake
+        inj = _injector(make_fault("tick_overrun", start_s=0.1, mode="late", late_s=0.045),
+                        make_fault("i2c_latency_jitter", start_s=0.0, duration_s=1.0, max_extra_s=0.02), seed=seed)
+        arrivals = [k * 50 + 8 + inj.command_delay_steps(k * TICK, k * 50, 8)["pan"] for k in range(0, 8)]
+        assert np.all(np.diff(arrivals) >= 0), seed
+        assert arrivals[2] >= 100 + 8 + 45                                     # the late one
 
 
 def test_encoder_spike_is_the_flipped_bit_and_wraps_pan():
@@ -200,6 +212,8 @@ def test_slam_and_turn_closed_forms_by_finite_differences():
     np.testing.assert_allclose(np.gradient(x, h), xd, atol=1e-5)      # (the 2e-8 cut at +-6 s shows at 1e-6)
     np.testing.assert_allclose(np.gradient(xd, h), xdd, atol=1e-3 * 9.80665)
     assert (-xdd).max() == pytest.approx(3.0 * 9.80665, rel=1e-6)              # upward, at the middle
+    up = -xdd > 0                                                              # the main lobe: |tau| < s = d/12
+    assert t[up].min() == pytest.approx(10.06 - 0.01, abs=2 * h) and t[up].max() == pytest.approx(10.07, abs=2 * h)
     assert t[int(np.argmax(-xdd))] == pytest.approx(10.06, abs=2 * h)
     assert x.max() > 0 and x.min() >= 0                                        # the base drops, then comes back
     assert abs(x[-1]) < 1e-12 and abs(xd[-1]) < 1e-12                          # back to the sea's motion
