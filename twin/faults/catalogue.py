@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -165,9 +166,12 @@ def fault_from_table(table: dict[str, Any], where: str = "[[faults]]") -> Fault:
         msg = str(e)
         for f, (user, k) in names.items():       # the message in the user's key and unit
             if msg.startswith(f"{cls.__name__}.{f} ="):
-                msg = f"{user} = {table.get(user)!r} is not allowed" + msg.split("is not allowed", 1)[1]
-                if k != 1.0:
-                    msg += f" (in SI: {f})"
+                rest = msg.split("is not allowed", 1)[1]
+                if k != 1.0:                      # the allowed range in the key's unit
+                    rest = re.sub(r"([\[(])([-0-9.e+]+), ([-0-9.e+]+)\]",
+                                  lambda m_: f"{m_.group(1)}{float(m_.group(2)) / k:g}, {float(m_.group(3)) / k:g}]",
+                                  rest)
+                msg = f"{user} = {table.get(user)!r} is not allowed" + rest
                 break
         raise ParameterError(f"{where} ({kind}): {msg}") from None
 
