@@ -309,6 +309,8 @@ def cmd_faults(a: argparse.Namespace) -> int:
         raise UserError(f"--seed {a.seed}: expected an integer >= 0")
     if a.start is not None and not (math.isfinite(a.start) and a.start >= 0):
         raise UserError(f"--start {a.start:g}: expected a time >= 0 s")
+    if a.jobs < 1:
+        raise UserError(f"--jobs {a.jobs}: expected a number of processes >= 1")
     out = Path(a.out) if a.out else Path("runs") / f"faults-{a.controller}-{time.strftime('%Y%m%d-%H%M%S')}"
     _check_out_dir("--out" if a.out else "the default output folder", out)
     from scenarios.loader import load
@@ -326,7 +328,7 @@ def cmd_faults(a: argparse.Namespace) -> int:
     say = (lambda k: None) if a.quiet else (lambda k: print(f"  {k} ...", file=sys.stderr, flush=True))
     try:
         rows = campaign.run_campaign(a.scenario, a.controller, seed=a.seed, kinds=kinds, start_s=a.start,
-                                     progress=say)
+                                     progress=say, jobs=a.jobs)
     except SimulationUnstableError as e:      # the fault-free run itself
         raise UserError(_unstable_message(e, {})) from None
     paths = campaign.write(rows, out)
@@ -369,6 +371,7 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--seed", type=int, default=0)
     f.add_argument("--kinds", help="comma list of fault kinds (default: the whole catalogue)")
     f.add_argument("--start", type=float, help="fault start [s] (default: 2 s after the still start and fade-in)")
+    f.add_argument("--jobs", type=int, default=1, help="parallel processes for the faulted runs (default 1)")
     f.add_argument("--out", help="output folder (default runs/faults-<controller>-<time>/)")
     f.add_argument("--quiet", action="store_true", help="no progress lines")
     f.set_defaults(func=cmd_faults)

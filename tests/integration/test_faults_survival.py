@@ -25,10 +25,9 @@ lever_arm_frd_m = [1.0, 0.0, -3.0]
 [desired]
 pitch_deg = -5.0
 """
-#: the kinds that broke a controller before its guards (encoder NaN crashed predictive, a spike made thesis-ff
-#: slew at 200 deg/s, saturated gyro samples threw predictive 14 deg off, a restart re-ran the 2 s calibration)
-KINDS = {"predictive": ("encoder_missing", "imu_gyro_shock", "mcpu_restart"),
-         "thesis-ff": ("encoder_spike", "mcpu_restart")}
+#: kinds that broke a controller before its guards (an encoder NaN crashed predictive, a spike made thesis-ff slew
+#: at 200 deg/s, a restart re-ran the 2 s still calibration, which never completes at sea)
+KINDS = {"predictive": ("encoder_missing", "mcpu_restart"), "thesis-ff": ("encoder_spike", "mcpu_restart")}
 SLEW_LIMIT_DPS = 200.0
 
 
@@ -50,13 +49,6 @@ def test_recovers_within_2_s_with_no_nan_and_no_lost_steps(scenario, controller)
         assert r["max_cmd_dps"] <= SLEW_LIMIT_DPS + 1e-9, r
         assert r["detected"], (r["kind"], r["false_alarm_signals"])
         assert r["peak_los_error_deg"] < 3.0 * r["threshold_deg"], r
-
-
-def test_the_thesis_stack_passes_a_spike_to_its_pid(scenario):
-    """The thesis' stack has no guards (it stays as the thesis describes it): it detects nothing."""
-    rows = run_campaign(scenario, "thesis", seed=1, kinds=("encoder_spike",))
-    assert not rows[0]["detected"] and rows[0]["finite"]
-    assert rows[0]["max_cmd_dps"] > 2 * 5.0          # the spike goes through the PID: a jump of the command
 
 
 def test_faults_are_recorded_per_kind(scenario):

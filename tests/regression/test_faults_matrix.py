@@ -1,5 +1,5 @@
-"""The whole fault catalogue x predictive / thesis-ff on the default boat (issue 13's target), by seed. Slow: 2 x 19
-runs of 18 s (~6 min on a free core).
+"""The whole fault catalogue x predictive / thesis-ff on a short boat (issue 13's target), by seed. Slow: 2 x 19
+runs of 10-15 s in 2 processes (~40 s on two free cores). The default boat's tables: docs/faults.md.
 
 Target: every fault recovered within 2 s after it ends (LOS error back within 2x the fault-free run's RMS), no NaN
 anywhere, slews bounded (thesis-ff: its 200 deg/s limit; predictive: the camera's own rate inside the gyro's range,
@@ -13,6 +13,19 @@ from twin.faults.campaign import RECOVERY_WINDOW_S, run_campaign
 from twin.faults.catalogue import fault_kinds
 
 pytestmark = pytest.mark.slow
+#: the boat of scenarios/boat.toml with a 2.5 s still start and a 2 s fade-in (the faults at 6.5 s)
+SHORT_BOAT = """duration_s = 12.0
+[base]
+kind = "boat"
+start_still_s = 2.5
+fade_in_s = 2.0
+sea_state = 4
+wave_heading_deg = 90.0
+[mount]
+lever_arm_frd_m = [1.0, 0.0, -3.0]
+[desired]
+pitch_deg = -5.0
+"""
 
 #: (controller, kind) -> why it does not meet the target (docs/faults.md)
 KNOWN_MISSES = {
@@ -27,19 +40,26 @@ KNOWN_MISSES = {
 _cache: dict[str, list[dict]] = {}
 
 
-def _rows(controller: str) -> dict[str, dict]:
+@pytest.fixture(scope="module")
+def scenario(tmp_path_factory):
+    p = tmp_path_factory.mktemp("matrix") / "short-boat.toml"
+    p.write_text(SHORT_BOAT)
+    return str(p)
+
+
+def _rows(scenario: str, controller: str) -> dict[str, dict]:
     if controller not in _cache:
-        _cache[controller] = run_campaign("boat", controller, seed=0)
+        _cache[controller] = run_campaign(scenario, controller, seed=0, jobs=2)
     return {r["kind"]: r for r in _cache[controller]}
 
 
 @pytest.mark.parametrize("kind", fault_kinds())
 @pytest.mark.parametrize("controller", ["predictive", "thesis-ff"])
-def test_every_fault_is_survived(controller, kind, request):
+def test_every_fault_is_survived(scenario, controller, kind, request):
     why = KNOWN_MISSES.get((controller, kind))
     if why:
         request.applymarker(pytest.mark.xfail(reason=why, strict=True))
-    r = _rows(controller)[kind]
+    r = _rows(scenario, controller)[kind]
     assert not r.get("error"), r
     assert r["finite"], r["nonfinite_signals"]
     if controller == "thesis-ff":

@@ -1,12 +1,12 @@
 """``ptz-twin faults``: every fault of the catalogue alone on one scenario, against one fault-free run.
 
-Per fault (all runs share scenario, controller, seed and length; the fault starts at ``start_s``, default 2 s
-after the scenario's still start and fade-in):
+Per fault (all runs share scenario, controller and seed; the fault starts at ``start_s``, default 2 s after the
+scenario's still start and fade-in; a run ends ``RECOVERY_WINDOW_S + HOLD_S`` after its fault):
 
 * ``peak_los_error_deg``: the largest LOS error from the fault's start until ``RECOVERY_WINDOW_S`` after its end;
 * ``recovery_s``: the time from the fault's end until the LOS error is back within ``2 x`` the fault-free run's
   LOS error for good (to the end of the run, which lasts ``HOLD_S`` beyond the recovery window); the fault-free
-  figure is the RMS of its LOS error over the same span of time (from the fault's start to the run's end), so a
+  figure is the RMS of its LOS error over the same span of time (from the fault's start to the faulted run's end), so a
   recovery means the error is of the size it would have been without the fault. None: never recovered;
 * ``lost_steps``: pan + tilt lost steps beyond the fault-free run's;
 * ``detected``: one of the kind's ``DETECTED_BY`` diagnostics (controllers/core/health.py) was set from the
@@ -76,7 +76,7 @@ def evaluate(result, reference, fault) -> dict[str, Any]:
     tr, er = _los_deg(reference)
     ok, okr = np.isfinite(e) & np.isfinite(t), np.isfinite(er) & np.isfinite(tr)
     t_end = fault.end_s
-    span = okr & (tr >= fault.start_s)
+    span = okr & (tr >= fault.start_s) & (tr <= float(np.nanmax(t)) + 1e-9)   # the faulted run's span
     ref_rms = float(np.sqrt(np.mean(er[span] ** 2))) if span.any() else math.nan
     thr = ERROR_FACTOR * ref_rms
     during = ok & (t >= fault.start_s) & (t <= t_end + RECOVERY_WINDOW_S)
@@ -122,10 +122,24 @@ def crashed(fault, error: BaseException) -> dict[str, Any]:
             "error": f"{type(error).__name__}: {' '.join(str(error).split())}"}
 
 
+def _run_faulted(args) -> Any:
+    """One faulted run (a worker of :func:`run_campaign`): the RunResult, or the error row if it stopped."""
+    s, controller, fault, kw = args
+    from twin.run import run
+    try:
+        return run(s, controller, faults=[fault], **kw)
+    except (ArithmeticError, ValueError, RuntimeError) as e:   # the run stopped: the controller did not survive
+        return crashed(fault, e)
+
+
 def run_campaign(scenario: str = "boat", controller: str = "predictive", *, seed: int = 0,
                  kinds: Sequence[str] | None = None, start_s: float | None = None,
-                 progress: Callable[[str], None] | None = None, overrides: dict | None = None) -> list[dict]:
-    """Each kind (default: the whole catalogue) alone with its default parameters, starting at ``start_s``."""
+                 progress: Callable[[str], None] | None = None, overrides: dict | None = None,
+                 jobs: int = 1) -> list[dict]:
+    """Each kind (default: the whole catalogue) alone with its default parameters, starting at ``start_s``.
+
+    Each faulted run lasts start + its fault + RECOVERY_WINDOW_S + HOLD_S; the fault-free run as long as the
+    longest, and is compared over each faulted run's span. ``jobs`` > 1 runs the faulted runs in processes."""
     from scenarios.loader import load
     from twin.run import run
     s = load(scenario)
@@ -136,23 +150,29 @@ def run_campaign(scenario: str = "boat", controller: str = "predictive", *, seed
     t0 = s.settle_s + DEFAULT_DELAY_S if start_s is None else float(start_s)
     if not (math.isfinite(t0) and t0 >= 0):
         raise ParameterError(f"start_s = {start_s!r} is not allowed; expected a time >= 0 s")
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise ParameterError(f"jobs = {jobs!r} is not allowed; expected an integer >= 1")
     faults = [make_fault(k, start_s=t0) for k in kinds]
-    duration = t0 + max(f.duration_s for f in faults) + RECOVERY_WINDOW_S + HOLD_S
-    kw = dict(duration_s=duration, seed=seed, overrides=overrides or {}, baseline=False)
+    length = lambda f: f.end_s + RECOVERY_WINDOW_S + HOLD_S  # noqa: E731
+    kw = dict(seed=seed, overrides=overrides or {}, baseline=False)
     if progress:
         progress("fault-free")
-    reference = run(s, controller, **kw)
+    reference = run(s, controller, duration_s=max(length(f) for f in faults), **kw)
+    work = [(s, controller, f, {**kw, "duration_s": length(f)}) for f in faults]
+    if jobs == 1:
+        results = []
+        for w in work:
+            if progress:
+                progress(w[2].kind)
+            results.append(_run_faulted(w))
+    else:
+        from concurrent.futures import ProcessPoolExecutor
+        with ProcessPoolExecutor(max_workers=jobs) as ex:
+            results = list(ex.map(_run_faulted, work))
     rows = []
-    for f in faults:
-        if progress:
-            progress(f.kind)
-        try:
-            r = run(s, controller, faults=[f], **kw)
-        except (ArithmeticError, ValueError, RuntimeError) as e:   # the run stopped: the controller did not survive
-            row = crashed(f, e)
-        else:
-            row = evaluate(r, reference, f)
-        row.update(controller=reference.controller, scenario=s.name, seed=seed, duration_s=duration)
+    for f, r in zip(faults, results):
+        row = r if isinstance(r, dict) else evaluate(r, reference, f)
+        row.update(controller=reference.controller, scenario=s.name, seed=seed, duration_s=length(f))
         rows.append(row)
     return rows
 
@@ -178,9 +198,9 @@ def table(rows: Sequence[dict]) -> str:
     ok = [r for r in rows if not r.get("error")]
     if ok:
         r0 = ok[0]
-        out.insert(0, f"{r0['controller']} on {r0['scenario']} (seed {r0['seed']}, {r0['duration_s']:.1f} s runs, "
-                      f"faults at {r0['start_s']:.1f} s; recovery: LOS error back within {ERROR_FACTOR:g} x the "
-                      f"fault-free RMS {f(r0['reference_los_rms_deg'], 3)} deg)")
+        out.insert(0, f"{r0['controller']} on {r0['scenario']} (seed {r0['seed']}, faults at {r0['start_s']:.1f} s, "
+                      f"runs to {RECOVERY_WINDOW_S + HOLD_S:g} s after each; recovery: LOS error back within "
+                      f"{ERROR_FACTOR:g} x the fault-free RMS, ~{f(r0['reference_los_rms_deg'], 3)} deg)")
     return "\n".join(out) + "\n"
 
 
