@@ -31,8 +31,6 @@ pitch_deg = -5.0
 KNOWN_MISSES = {
     ("predictive", "imu_bias_step"): "the bias' integral stays: heading has no reference (eq. 4.29) and the "
                                      "quaternion filter's tilt correction is slow by design (k_p 0.01 1/s)",
-    ("thesis-ff", "imu_bias_step"): "the bias' integral stays in heading (no reference, eq. 4.29); the Kalman "
-                                    "removes the tilt part with its 4.4 s time constant",
     ("thesis-ff", "base_fast_turn"): "the 200 deg/s joint slew limit cannot follow a 300 deg/s turn; the camera "
                                      "spins at ~100 deg/s with ~3 g centripetal on the mast and the Kalman's tilt "
                                      "error decays with 4.4 s",

@@ -60,12 +60,12 @@ def _nonfinite(result) -> dict[str, np.ndarray]:
 def _new_nonfinite(result, reference) -> list[str]:
     ref = _nonfinite(reference)
     bad = []
-    for k, m in _nonfinite(result).items():
+    for k, m in _nonfinite(result).items():       # the faulted run is no longer than the reference: its prefix
         r = ref.get(k)
-        if r is None or r.shape != m.shape:
+        if r is None or r.shape[0] < m.shape[0]:
             if m.any():
                 bad.append(k)
-        elif (m & ~r).any():
+        elif (m & ~r[:m.shape[0]]).any():
             bad.append(k)
     return bad
 
