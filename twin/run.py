@@ -20,6 +20,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import shutil
+import tempfile
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -38,6 +41,7 @@ from twin.loop.twin import Twin, TwinConfig
 from twin.oracle import OracleTruth  # registers the 'oracle' controller
 from twin.drives.stepper import ramp_limits
 from twin.outputs.timeseries import write_timeseries_csv
+from twin.faults.inject import as_faults, with_base_faults
 
 
 
@@ -67,9 +71,27 @@ class RunResult:
 
     def write(self, out_dir: str | Path, rrd: bool | str | Path = True, plots: bool = True, spawn: bool = False) -> dict[str, Path]:
         """metrics.json, timeseries.csv, PNG plots, video.mp4 (runs with ``video=True``) and (by default)
-        recording.rrd into out_dir."""
+        recording.rrd into out_dir.
+
+        Atomic per run: everything is written into a hidden temporary folder beside the files and renamed into place
+        at the end, so an interrupted write (Ctrl-C, an error) leaves none of this run's files, whole or half."""
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=".ptz-twin-write-", dir=out))
+        custom_rrd = None if (rrd is True or not rrd) else Path(rrd)
+        try:
+            written = self._write_files(tmp, rrd, plots, spawn, custom_rrd)
+            paths = {}
+            for key, p in written.items():
+                final = custom_rrd if (key == "recording" and custom_rrd is not None) else out / p.name
+                final.parent.mkdir(parents=True, exist_ok=True)
+                os.replace(p, final)
+                paths[key] = final
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+        return paths
+
+    def _write_files(self, out: Path, rrd, plots: bool, spawn: bool, custom_rrd: Path | None) -> dict[str, Path]:
         paths = {"metrics": out / "metrics.json", "timeseries": out / "timeseries.csv"}
         paths["metrics"].write_text(json.dumps(self.metrics, indent=2, allow_nan=False) + "\n")
         write_timeseries_csv(paths["timeseries"], self.ticks, self.diagnostics)
@@ -82,7 +104,7 @@ class RunResult:
             paths["video"] = write_video(out / "video.mp4", self)
         if rrd or spawn:
             from twin.outputs.recording import write_recording
-            target = out / "recording.rrd" if rrd is True or not rrd else Path(rrd)
+            target = out / (custom_rrd.name if custom_rrd is not None else "recording.rrd")
             paths["recording"] = write_recording(target, self.ticks, self.fine, self.imu, self.meta, spawn=spawn,
                                                  camera_frames=None if "video" in paths else self.camera_frames,
                                                  video=paths.get("video"),
@@ -204,17 +226,20 @@ class TwinSetup:
     twin: Twin
     desired_fn: Callable[[float], tuple[float, float, float]]
     controller_overrides: dict[str, Any]
+    faults: tuple = ()
 
 
-def setup_twin(s: Scenario) -> TwinSetup:
+def setup_twin(s: Scenario, faults: Any = None) -> TwinSetup:
     """The twin of scenario s at its power-on state for s.seed, its base trajectory and the desired attitude of the
-    LOS truth; the ``controller.*`` overrides are returned for the controller."""
+    LOS truth; the ``controller.*`` overrides are returned for the controller. ``faults`` (twin/faults/: Fault
+    objects or [[faults]] tables) are injected on top of the scenario's own."""
     twin_o, ctrl_o = _split_overrides(s.overrides)
     cfg = twin_config(s, twin_o)
-    base = s.make_base()
-    twin = Twin(cfg, base, seed=s.seed)
+    fault_list = as_faults(s.faults, f"{s.name}: [[faults]]") + as_faults(faults or (), "faults")
+    base = with_base_faults(s.make_base(), fault_list)
+    twin = Twin(cfg, base, seed=s.seed, faults=fault_list)
     desired = _truth_desired_fn(s, twin)
-    return TwinSetup(s, cfg, base, twin, desired, ctrl_o)
+    return TwinSetup(s, cfg, base, twin, desired, ctrl_o, tuple(fault_list))
 
 
 def _needs_baseline(s: Scenario, controller_name: str) -> bool:
@@ -246,20 +271,23 @@ def hold_baseline(scenario: Scenario | str | Path, *, duration_s: float | None =
 def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *, duration_s: float | None = None,
         seed: int | None = None, overrides: dict[str, Any] | None = None, baseline: bool | Mapping[str, Any] = True,
         progress: Callable[[int, int], None] | None = None, camera_fps: float = 0.0,
-        camera_size: tuple[int, int] | None = None, video: bool = False, eis: Any = None) -> RunResult:
+        camera_size: tuple[int, int] | None = None, video: bool = False, eis: Any = None,
+        faults: Any = None) -> RunResult:
     """Run a scenario; ``camera_fps`` > 0 also renders the camera's tele and wide view (``camera_size`` W x H px,
     default 320 x 240) for the recording (slower). ``video=True`` renders at the video rate and size
     (twin/outputs/video.py: 30 fps, 480 x 270 unless given) for this run *and* the hold baseline (same seed), so
     that ``write`` can compose the side-by-side video.mp4. ``eis``: the MCPU's electronic image stabilization
-    (:func:`eis_settings`; None: the scenario's [eis] table).
+    (:func:`eis_settings`; None: the scenario's [eis] table). ``faults`` (twin/faults/: Fault objects or [[faults]]
+    tables) are injected on top of the scenario's own.
 
     ``baseline``: True simulates the hold baseline for ``attenuation_db``; False skips it; a mapping is a baseline
     computed before by :func:`hold_baseline` for the same scenario, seed, duration and twin overrides (the caller
     keys it so), used as is."""
     s = resolve_scenario(scenario, duration_s=duration_s, seed=seed, overrides=overrides)
     eis_cfg = eis_settings(s, eis, {k[len("eis."):]: v for k, v in s.overrides.items() if k.startswith("eis.")})
-    ts = setup_twin(s)
+    ts = setup_twin(s, faults)
     cfg, base, twin, desired, ctrl_o = ts.config, ts.base, ts.twin, ts.desired_fn, ts.controller_overrides
+    fault_list = list(ts.faults)
     name = controller if isinstance(controller, str) else (getattr(controller, "name", type(controller).__name__)
                                                            if controller is not None else s.controller)
     if controller is None or isinstance(controller, str):
@@ -275,7 +303,8 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
     pre_s = need_s if s.calibration_still_s is None else s.calibration_still_s
     if need_s > 0.0 and pre_s > 0.0 and s.experiment is None:      # the still phase before the scenario
         base = StillFirst(base, pre_s)
-        twin = Twin(cfg, base, seed=s.seed)
+        fault_list = [replace(f, start_s=f.start_s + pre_s) for f in fault_list]   # on the scenario's clock
+        twin = Twin(cfg, base, seed=s.seed, faults=fault_list)
         desired = _truth_desired_fn(s, twin)
         if controller is None or isinstance(controller, str):
             ctrl = make_controller(name, s, ctrl_o, None, period_s=cfg.model.loop.controller_dt_s,
@@ -283,7 +312,8 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
     else:
         pre_s = 0.0
     meta = {"scenario": s.name, "seed": s.seed, "duration_s": s.duration_s, "power_on_still_s": pre_s,
-            "controller": name, "experiment": s.experiment.meta() if s.experiment else None, "base": base.describe()}
+            "controller": name, "experiment": s.experiment.meta() if s.experiment else None, "base": base.describe(),
+            "faults": [f.describe() for f in fault_list]}
     if video:
         from twin.outputs.video import PANEL_SIZE_PX, VIDEO_FPS
         if camera_fps and camera_fps != VIDEO_FPS:
