@@ -258,7 +258,14 @@ class PredictiveStack:
         self._mr = MidRanging(c.mid_ranging_settings, c.period_s)
         R = R_body_from_ned(c.desired_roll_rad, c.desired_pitch_rad, c.desired_yaw_rad).T
         self.axis_des_ned = R[:, 0]
-        self._calib = self._make_calibration()
+        # a restart (mcpu_restart) with a retained attitude warm-starts (controllers/core/health.py): no new
+        # power-on sweep at sea; the finished calibration's accelerometer correction is kept
+        prev = getattr(self, "_calib", None)
+        warm = getattr(self, "retained", None) is not None and self.retained.valid
+        if warm:
+            self._calib = prev if (prev is not None and prev.done) else None
+        else:
+            self._calib = self._make_calibration()
         self._cal_goal: tuple[int, dict[str, float]] | None = None
         self._health_reset()
 
@@ -294,6 +301,9 @@ class PredictiveStack:
         est._initialized = True                          # the retained attitude, not one accelerometer sample's
         if isinstance(est, QuaternionAttitude):
             from controllers.estimation.quaternion import quat_from_R
+            cal = self._calib.result if self._calib is not None else None
+            if cal is not None and cal.applied:          # keep the power-on calibration's accelerometer correction
+                est.start_calibrated(R_body_from_ned(r.roll_rad, r.pitch_rad, yaw).T, [bx, by, bz], cal.correction())
             est.bias = [bz, by, -bx]                     # sensor (X_s, Y_s, Z_s) -> FRD (Z_s, Y_s, -X_s)
             est.q = quat_from_R(R_body_from_ned(r.roll_rad, r.pitch_rad, yaw).T)
         else:

@@ -40,10 +40,16 @@ ERROR_FACTOR = 2.0          # "within 2x the fault-free LOS error"
 DEFAULT_DELAY_S = 2.0       # the fault starts this long after the scenario's settle time
 
 
+def _clock0(result) -> float:
+    """The twin time where the scenario's clock starts: after a power-on still phase (twin/run.py, the predictive
+    stack's self-calibration) the faults' start_s is on the scenario's clock."""
+    return float((result.meta or {}).get("power_on_still_s") or 0.0)
+
+
 def _los_deg(result) -> tuple[np.ndarray, np.ndarray]:
     from twin.evaluation.metrics import los_error_rad
     f = result.fine
-    t = np.asarray(f["t_s"], dtype=float)
+    t = np.asarray(f["t_s"], dtype=float) - _clock0(result)
     e = np.degrees(los_error_rad(np.asarray(f["cam_quat_ned_wxyz"]), np.asarray(f["desired_quat_ned_wxyz"])))
     return t, e
 
@@ -93,10 +99,10 @@ def evaluate(result, reference, fault) -> dict[str, Any]:
         nxt = np.flatnonzero(ok[i + 1:])
         recovery = None if nxt.size == 0 or t[i] >= t_last - 1e-9 else float(t[i + 1 + nxt[0]] - t_end)
     lost = lambda r: sum(float((r.metrics.get(a) or {}).get("lost_steps") or 0.0) for a in ("pan", "tilt"))  # noqa
-    tt = np.asarray(result.ticks["t_s"], dtype=float)
+    tt = np.asarray(result.ticks["t_s"], dtype=float) - _clock0(result)
     win = (tt >= fault.start_s) & (tt <= t_end + RECOVERY_WINDOW_S)
     flags = [k for k in type(fault).DETECTED_BY if k in result.diagnostics]
-    ttr = np.asarray(reference.ticks["t_s"], dtype=float)
+    ttr = np.asarray(reference.ticks["t_s"], dtype=float) - _clock0(reference)
     win_r = (ttr >= fault.start_s) & (ttr <= t_end + RECOVERY_WINDOW_S)
 
     def raised(r, k, w):
