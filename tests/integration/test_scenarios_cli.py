@@ -26,7 +26,8 @@ def test_every_scenario_loads_and_runs_a_short_version(name):
     m = r.metrics
     assert m["scenario"] == name and m["duration_s"] == SHORT_S
     json.dumps(m, allow_nan=False)
-    assert len(r.ticks["t_s"]) == round(SHORT_S / 0.05)
+    # a controller's power-on still phase (predictive's self-calibration) runs before the scenario's clock starts
+    assert len(r.ticks["t_s"]) == round((SHORT_S + r.meta.get("power_on_still_s", 0.0)) / 0.05)
     assert np.isfinite(r.ticks["cam_quat_ned_wxyz"]).all()
 
 
