@@ -31,6 +31,13 @@ pitch_deg = -5.0
 KNOWN_MISSES = {
     ("predictive", "imu_bias_step"): "the bias' integral stays: heading has no reference (eq. 4.29) and the "
                                      "quaternion filter's tilt correction is slow by design (k_p 0.01 1/s)",
+    # with the power-on self-calibration the fault-free LOS error is 0.024 deg RMS, so "recovered" means back
+    # within 0.047 deg: these two leave a ~0.1-0.2 deg attitude error that the slow accelerometer correction
+    # (tau = 1/k_p = 100 s, chosen against the boat's sway) does not remove within 2 s
+    ("predictive", "mcpu_restart"): "the 0.2 s outage's gyro integral is lost (the retained attitude is one tick "
+                                    "old): 0.1 deg roll/pitch/yaw error after the warm start, decaying with 100 s",
+    ("predictive", "imu_temperature_ramp"): "the bias drift of the ramp is integrated into 0.14 deg pitch and 0.2 "
+                                            "deg heading error; heading has no reference, pitch decays with 100 s",
     ("thesis-ff", "base_fast_turn"): "the 200 deg/s joint slew limit cannot follow a 300 deg/s turn; the camera "
                                      "spins at ~100 deg/s with ~3 g centripetal on the mast and the Kalman's tilt "
                                      "error decays with 4.4 s",

@@ -152,9 +152,11 @@ def test_mid_ranging_hook_of_thesis_ff_shifts_its_references_by_the_integral():
     refs = {}
     for mr, st in stacks.items():
         st.eis_feedback(0.002, -0.001)
-        for i in range(60):                            # 3 s: the 2 s still calibration, then tracking
-            t = (i * n + np.arange(1, n + 1)) * H
-            imu = ImuChunk(t, np.zeros((n, 3)), np.tile([G, 0.0, 0.0], (n, 1)))
+        rng = np.random.default_rng(0)                 # the same small noise for both (a bit-constant sensor reads
+        for i in range(60):                            # as stuck to thesis-ff's guards: controllers/core/health.py)
+            t = (i * n + np.arange(1, n + 1)) * H      # 3 s: the 2 s still calibration, then tracking
+            imu = ImuChunk(t, 1e-5 * rng.standard_normal((n, 3)),
+                           np.tile([G, 0.0, 0.0], (n, 1)) + 1e-4 * rng.standard_normal((n, 3)))
             cmd = st.step(imu, EncoderReading(0.0, 0.0, float(t[-1])), float(t[-1]))
         refs[mr] = (cmd.diagnostics["pan_ref_rad"], cmd.diagnostics["tilt_ref_rad"])
     ticks = stacks[True]._mr.offset_rad[0] / (0.05 / 2.0 * 0.002)      # tracking ticks integrated
