@@ -175,3 +175,11 @@ def test_unknown_controller_names_list_the_registered_ones():
         make("thesis-x", _ctx())
     assert names()[:2] == ["thesis", "thesis-complementary"] and "hold" in names()
     assert isinstance(make("hold", replace(_ctx(), period_s=0.01)), HoldController)
+
+
+def test_a_latency_between_physics_steps_is_refused_naming_the_key():
+    """0.0085 s would run as 8 ms (1 ms physics step) without a word: refused instead (issue 13, bad input)."""
+    import twin.run as tr
+    from controllers.core.validation import ParameterError
+    with pytest.raises(ParameterError, match=r"model\.drive\.command_latency_s = 0\.0085"):
+        tr.run("boat", "hold", duration_s=1.0, baseline=False, overrides={"model.drive.command_latency_s": 0.0085})

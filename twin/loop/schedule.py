@@ -68,6 +68,11 @@ class Schedule:
                     f"of physics steps (model.loop.physics_dt_s = {h} s) that divides model.loop.controller_dt_s = "
                     f"{loop.controller_dt_s} s")
         n_lat = round(command_latency_s / h)
+        if not (math.isfinite(command_latency_s) and command_latency_s >= 0
+                and abs(n_lat * h - command_latency_s) <= 1e-9 * max(1.0, command_latency_s / h)):
+            raise ParameterError(
+                f"model.drive.command_latency_s = {command_latency_s!r} s is not allowed; expected a whole number of "
+                f"physics steps >= 0 (model.loop.physics_dt_s = {h} s), e.g. {max(n_lat, 0) * h:g}")
         return Schedule(h, n_tick, n_enc, n_truth, n_lat, n_mcu)
 
     @property
