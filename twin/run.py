@@ -323,7 +323,9 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
         camera_size = camera_size or PANEL_SIZE_PX
     cam_kw = {"camera_fps": camera_fps} if camera_size is None else {"camera_fps": camera_fps, "camera_size": tuple(camera_size)}
     t0 = time.perf_counter()
-    rec = twin.run(ctrl, s.duration_s + pre_s, desired_fn=desired, progress=progress, eis=eis_cfg, **cam_kw)
+    # the EIS's own filter powers on for the last 2.5 s of a power-on sweep (its final still dwell, >= 3 s)
+    rec = twin.run(ctrl, s.duration_s + pre_s, desired_fn=desired, progress=progress, eis=eis_cfg,
+                   eis_start_s=max(0.0, pre_s - 2.5), **cam_kw)
     wall = time.perf_counter() - t0
     # The controller's yaw is relative to its start-up heading (eq. 4.29 starts at 0): add the true start-up
     # heading so that estimate and truth compare in one frame.

@@ -21,6 +21,8 @@ Records, one row per frame (``result.eis`` of twin/run.py; sensor pixels with th
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from controllers.core.interface import EncoderReading, ImuChunk
@@ -30,16 +32,20 @@ from controllers.eis.eis import ZOOMS, Eis, EisSettings
 class EisPart:
     """One :class:`~controllers.eis.Eis` on the MCPU's inputs; its per-frame records."""
 
-    def __init__(self, settings: EisSettings, feedback=None):
+    def __init__(self, settings: EisSettings, feedback=None, start_s: float = 0.0):
         self.eis = Eis(settings)
         self.settings = settings
         self.feedback = feedback                     # controller.eis_feedback of a mid-ranging controller, or None
-        self.k = 0
+        # the EIS powers on at start_s (after a controller's power-on sweep: its own filter needs a still start)
+        self.start_s = float(start_s)
+        self.k = max(0, math.ceil((self.start_s - settings.frame_offset_s) * settings.fps - 1e-9))
         self._rows: list[tuple] = []
 
     def tick(self, imu: ImuChunk, encoders: EncoderReading, t_s: float) -> None:
         """Every frame whose gyro cut-off t_k - gyro_latency_s has passed by this tick's FIFO read."""
         s, chunk = self.settings, imu
+        if t_s < self.start_s:
+            return
         crop = None
         while s.frame_time_s(self.k) - s.gyro_latency_s <= t_s + 1e-12:
             crop = self.eis.update(s.frame_time_s(self.k), chunk, encoders)

@@ -366,7 +366,7 @@ class Twin:
 
     # ------------------------------------------------------------------ a whole run, recorded
     def run(self, controller, duration_s: float, desired_fn=None, progress=None,
-            camera_fps: float = 0.0, camera_size: tuple[int, int] = (320, 240), eis=None) -> Recorder:
+            camera_fps: float = 0.0, camera_size: tuple[int, int] = (320, 240), eis=None, eis_start_s: float = 0.0) -> Recorder:
         """Run ``duration_s`` of simulated time from the current state. ``desired_fn(t) -> (roll, pitch, yaw)``
         [rad, NED] is the desired camera attitude used for the truth columns (LOS error); default level, looking
         north. ``camera_fps`` > 0 renders the camera's view (MuJoCo offscreen, headless with MUJOCO_GL=egl) into
@@ -387,7 +387,7 @@ class Twin:
         if eis is not None:
             from twin.loop.eis_part import EisPart
             c = port.controller
-            eis_part = EisPart(eis, c.eis_feedback if getattr(c, "mid_ranging", False) else None)
+            eis_part = EisPart(eis, c.eis_feedback if getattr(c, "mid_ranging", False) else None, start_s=eis_start_s)
         if self.faults is not None:
             self._check_restartable(port)
         last = Command(0.0, 0.0)
