@@ -18,14 +18,14 @@ A scenario is declared in one file; the built-in ones sit beside this module, an
     [mount]                        # where the camera sits on the base (forward, right, down) [m]
     lever_arm_frd_m = [1.0, 0.0, -3.0]
 
-    [desired]                      # desired camera attitude in NED [deg]; yaw relative to the start-up heading
-    roll_deg = 0.0
-    pitch_deg = -5.0
-    yaw_deg = 0.0
+    [desired]                      # desired camera attitude [deg], held fixed in NED
+    roll_deg = 0.0                 # [-180, 180]; pan/tilt cannot roll the camera: it only scores the roll error
+    pitch_deg = -5.0               # elevation of the optical axis above the horizon; within the tilt range
+    yaw_deg = 0.0                  # azimuth relative to the vessel's heading (the base's mean heading), + to starboard
 
-    [initial]                      # initial pan/tilt [deg]
-    pan_deg = 0.0
-    tilt_deg = -5.0
+    [initial]                      # pan/tilt at power-on [deg] (pan from the base's forward axis, + to starboard)
+    pan_deg = 0.0                  # default: the desired yaw_deg (the camera starts pointing where it is asked)
+    tilt_deg = -5.0                # default: the desired pitch_deg
 
     [experiment]                   # optional: closed-loop joint experiment (scenarios/experiments.py)
     kind = "sine"
@@ -35,7 +35,17 @@ A scenario is declared in one file; the built-in ones sit beside this module, an
     "model.gimbal.camera_com_offset_m" = [0.01, 0.0, 0.0]
     "controller.estimator.kind" = "complementary"
 
-Unknown keys anywhere are errors that name the key and list the allowed ones.
+Unknown keys anywhere are errors that name the key and list the allowed ones. Two more top-level keys exist for
+the files that ``ptz-twin run`` writes beside its results (``scenario.resolved.toml``, :func:`dump`): ``name`` (the
+scenario's name in reports; default the file's stem) and a ``[provenance]`` table (what produced the run: package
+version, git commit, the source file; informational, ignored on load).
+
+Desired yaw: relative to the vessel's heading, i.e. the base generator's mean heading at t = 0
+(``BaseTrajectory.mean_motion``: the boat's mean course, a program's start pose), not to the camera's start-up
+heading, so ``[initial] pan_deg`` does not move the target: ``yaw_deg = 90`` looks to starboard whatever the camera
+starts at. (The controllers' own yaw starts at 0 at power-on, eq. 4.29; twin/run.py converts.) The gimbal's reach
+(tilt within its joint range, twin/plant/params.py GimbalParams) is checked when the run is built, with the
+overrides applied; here only the angles' own ranges are.
 
 Seeds: the scenario's ``seed`` (the CLI's ``--seed``/``--seeds``) draws the sea's waves (the boat's stream
 ``"sea/waves"``, scenarios/seeding.py) as well as the sensors' noise, so ``--seeds 0-19`` is 20 realizations of
@@ -44,7 +54,9 @@ the run's seed (then ``--seeds`` varies the sensor noise only).
 """
 from __future__ import annotations
 
+import dataclasses
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -55,8 +67,12 @@ from controllers.core.units import DEG
 from controllers.core.validation import ParameterError
 
 SCENARIO_DIR = Path(__file__).resolve().parent
-_TOP = {"description", "duration_s", "seed", "controller", "base", "mount", "desired", "initial", "experiment",
-        "overrides"}
+_TOP = {"name", "description", "duration_s", "seed", "controller", "base", "mount", "desired", "initial", "experiment",
+        "overrides", "provenance"}
+# The angles' own ranges [deg] (Euler angles of eq. 4.5; pan is endless, so +-360 only rejects garbage). Whether the
+# gimbal can reach them (the tilt stops) is checked by twin/run.py against the model's joint range.
+_DESIRED_RANGE_DEG = {"roll_deg": (-180.0, 180.0), "pitch_deg": (-90.0, 90.0), "yaw_deg": (-360.0, 360.0)}
+_INITIAL_RANGE_DEG = {"pan_deg": (-360.0, 360.0), "tilt_deg": (-90.0, 90.0)}
 
 
 class ScenarioError(ParameterError):
@@ -93,7 +109,7 @@ class Scenario:
                 base = FadeIn(base, self.base.get("start_still_s", 0.0), self.base.get("fade_in_s", 1.0))
             return base
         except ValueError as e:
-            raise ScenarioError(f"{self.name}: [base] {e}") from None
+            raise ScenarioError(f"{self.source or self.name}: [base] {_in_degrees(str(e), self.base)}") from None
 
     @property
     def settle_s(self) -> float:
@@ -101,6 +117,28 @@ class Scenario:
         ``start_dwell_s`` counts as a still start)."""
         return (float(self.base.get("start_still_s", 0.0)) + float(self.base.get("fade_in_s", 0.0))
                 + float(self.base.get("start_dwell_s", 0.0)))
+
+
+_RAD_FIELD = re.compile(r"(?:\w+\.)?(\w+) = (\S+) is not allowed; expected (.*)$")
+_RAD_RANGE = re.compile(r"([\[(])([-+0-9.eE]+), ([-+0-9.eE]+)([\])]) rad\b")
+
+
+def _in_degrees(message: str, table: dict[str, Any]) -> str:
+    """A generator's error about ``Owner.x_rad = v`` rephrased for the file: ``x_deg = <the file's value>`` and its
+    range in degrees, when the file gave the value in degrees (scenarios/motion/params.py: ``*_deg`` keys)."""
+    m = _RAD_FIELD.search(message)
+    if not m:
+        return message
+    parts = m.group(1).split("_")
+    if "rad" not in parts:
+        return message
+    parts[parts.index("rad")] = "deg"
+    key = "_".join(parts)
+    if key not in table:
+        return message
+    allowed = _RAD_RANGE.sub(lambda r: f"{r.group(1)}{float(r.group(2)) / DEG:g}, {float(r.group(3)) / DEG:g}"
+                                       f"{r.group(4)} deg", m.group(3))
+    return f"{key} = {table[key]!r} is not allowed; expected {allowed}"
 
 
 def _check_keys(where: str, d: dict, allowed: set[str]) -> None:
@@ -115,8 +153,22 @@ def _num(where: str, v: Any) -> float:
     return float(v)
 
 
+def _angle_deg(where: str, v: Any, lo_hi: tuple[float, float]) -> float:
+    x = _num(where, v)
+    lo, hi = lo_hi
+    if not lo <= x <= hi:
+        raise ScenarioError(f"{where} = {v!r} is not allowed; expected an angle in [{lo:g}, {hi:g}] deg")
+    return x
+
+
 def parse(data: dict[str, Any], name: str, source: str = "") -> Scenario:
     _check_keys(name, data, _TOP)
+    if "name" in data:
+        if not isinstance(data["name"], str) or not data["name"].strip():
+            raise ScenarioError(f"{name}: name = {data['name']!r} is not allowed; expected a non-empty string")
+        name = data["name"]
+    if not isinstance(data.get("provenance", {}), dict):
+        raise ScenarioError(f"{name}: [provenance] must be a table (it is informational and ignored on load)")
     duration = _num(f"{name}: duration_s", data.get("duration_s", 30.0))
     if duration <= 0:
         raise ScenarioError(f"{name}: duration_s = {duration} is not allowed; expected > 0")
@@ -135,7 +187,9 @@ def parse(data: dict[str, Any], name: str, source: str = "") -> Scenario:
         raise ScenarioError(f"{name}: [mount] lever_arm_frd_m = {lever!r} is not allowed; expected [fwd, right, down]")
     desired = data.get("desired", {})
     _check_keys(f"{name}: [desired]", desired, {"roll_deg", "pitch_deg", "yaw_deg"})
-    des = tuple(_num(f"{name}: [desired] {k}", desired.get(k, 0.0)) * DEG for k in ("roll_deg", "pitch_deg", "yaw_deg"))
+    where = source or name          # errors name the file when there is one
+    des_deg = {k: _angle_deg(f"{where}: [desired] {k}", desired.get(k, 0.0), r) for k, r in _DESIRED_RANGE_DEG.items()}
+    des = tuple(des_deg[k] * DEG for k in ("roll_deg", "pitch_deg", "yaw_deg"))
     initial = data.get("initial", {})
     _check_keys(f"{name}: [initial]", initial, {"pan_deg", "tilt_deg"})
     exp = None
@@ -144,8 +198,10 @@ def parse(data: dict[str, Any], name: str, source: str = "") -> Scenario:
             exp = Experiment.from_dict(data["experiment"])
         except (ValueError, TypeError) as e:
             raise ScenarioError(f"{name}: [experiment] {e}") from None
-    pan0 = _num(f"{name}: [initial] pan_deg", initial.get("pan_deg", 0.0)) * DEG
-    tilt0 = _num(f"{name}: [initial] tilt_deg", initial.get("tilt_deg", des[1] / DEG)) * DEG
+    pan0 = _angle_deg(f"{where}: [initial] pan_deg", initial.get("pan_deg", des_deg["yaw_deg"]),
+                      _INITIAL_RANGE_DEG["pan_deg"]) * DEG
+    tilt0 = _angle_deg(f"{where}: [initial] tilt_deg", initial.get("tilt_deg", des_deg["pitch_deg"]),
+                       _INITIAL_RANGE_DEG["tilt_deg"]) * DEG
     if exp is not None and "initial" not in data:
         pan0, tilt0 = exp.initial_angles_rad()
     overrides = data.get("overrides", {})
@@ -157,6 +213,45 @@ def parse(data: dict[str, Any], name: str, source: str = "") -> Scenario:
                     controller=str(controller), base=base, lever_arm_frd_m=tuple(_num("lever", x) for x in lever),
                     desired_euler_rad=des, initial_pan_rad=pan0, initial_tilt_rad=tilt0, experiment=exp,
                     overrides=flatten(overrides), source=source)
+
+
+def exact_deg(angle_rad: float) -> float:
+    """The degrees that give back exactly ``angle_rad`` when read (``deg * DEG``, as :func:`parse` does): the
+    shortest decimal near ``angle_rad / DEG`` that round-trips bit for bit (-60, not -59.99999999999999), else the
+    nearest float that does (a few ulps away at most)."""
+    d = float(angle_rad) / DEG
+    for digits in range(16):
+        c = round(d, digits)
+        if c * DEG == angle_rad:
+            return c + 0.0          # no -0.0
+    if d * DEG == angle_rad:
+        return d
+    up = down = d
+    for _ in range(16):
+        up, down = math.nextafter(up, math.inf), math.nextafter(down, -math.inf)
+        for c in (up, down):
+            if c * DEG == angle_rad:
+                return c
+    return d
+
+
+def dump(s: Scenario, provenance: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The scenario as a TOML-ready table that :func:`parse` reads back to an equal Scenario (every default made
+    explicit, the overrides merged, angles in degrees that round-trip exactly); ``provenance`` is stored as the
+    informational ``[provenance]`` table."""
+    out: dict[str, Any] = {"name": s.name, "description": s.description, "duration_s": float(s.duration_s),
+                           "seed": int(s.seed), "controller": s.controller, "base": dict(s.base),
+                           "mount": {"lever_arm_frd_m": [float(x) for x in s.lever_arm_frd_m]},
+                           "desired": {k: exact_deg(v) for k, v in zip(("roll_deg", "pitch_deg", "yaw_deg"),
+                                                                       s.desired_euler_rad)},
+                           "initial": {"pan_deg": exact_deg(s.initial_pan_rad), "tilt_deg": exact_deg(s.initial_tilt_rad)}}
+    if s.experiment is not None:
+        out["experiment"] = dataclasses.asdict(s.experiment)
+    if s.overrides:
+        out["overrides"] = {k: list(v) if isinstance(v, tuple) else v for k, v in s.overrides.items()}
+    if provenance:
+        out["provenance"] = provenance
+    return out
 
 
 def builtin_names() -> list[str]:

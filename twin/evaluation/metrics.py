@@ -11,6 +11,14 @@ Definitions (thesis sec. 5, 8.3, 9):
   (axis perpendicular to the optical axis: moves the line of sight) and a *twist* about the optical axis
   ``x_b``; the twist angle ``2 atan2(q_x, q_w)`` of ``q_rel`` is the roll error. It does not depend on the order of
   the split. It is the horizon rotation that pan/tilt cannot remove (sec. 5.1: phi_c cannot be commanded).
+* Attenuation (``attenuation_db``, twin/run.py): 20 log10(LOS rms of the held-still baseline / LOS rms of the
+  stabilized run) over the same statistics window. The baseline is the same base motion with the camera held from
+  pan/tilt that point it exactly along the desired axis at t = 0, so its error is the motion's alone and a camera
+  that never pointed where it was asked cannot inflate the ratio. ``attenuation_jitter_db`` is the same ratio of
+  the LOS jitter (the error minus its mean), which also ignores a steady offset of either run.
+* Reach: the gimbal points its optical axis at (cos t cos p, cos t sin p, -sin t) in the chassis (eq. 4.5 with
+  roll 0), so a desired axis u (NED) is reachable when its elevation in the chassis, asin(-u_c,z) with
+  u_c = R_ned_chassis^T u, is within the tilt range (:func:`desired_out_of_reach`).
 * Image motion: frame-to-frame motion of the image centre, ``f_px tan(angle between consecutive optical axes)``.
   It measures the camera's own rotation per video frame, i.e. what EIS would still have to remove (sec. 3.6).
   A pure twist about the optical axis does not move the image centre and so scores 0 here.
@@ -157,6 +165,27 @@ def attenuation_db(rms_hold: float | None, rms_stab: float | None) -> float | No
         if not (math.isfinite(v) and v >= 0.0):
             raise ValueError(f"attenuation_db: {name} = {v!r} is not allowed; expected a finite value >= 0")
     return 20.0 * math.log10(max(rms_hold, ATTENUATION_FLOOR) / max(rms_stab, ATTENUATION_FLOOR))
+
+
+def desired_out_of_reach(fine: Mapping[str, Any], tilt_min_rad: float, tilt_max_rad: float) -> dict:
+    """Where the desired optical axis is outside the gimbal's reachable set (module doc, Reach), from the 200 Hz
+    truth: ``samples`` and ``duration_s`` outside, ``first_s`` (None if never) and ``max_beyond_deg`` (how far the
+    axis' elevation in the chassis is past the nearer tilt stop; 0 if never)."""
+    from twin.plant import frames
+    t = np.asarray(fine["t_s"], dtype=float)
+    q_c = _unit_quats(fine["chassis_quat_world_wxyz"])
+    ok = np.isfinite(t) & np.all(np.isfinite(q_c), axis=1)
+    R_world = Rotation.from_quat(q_c[ok], scalar_first=True).as_matrix() if ok.any() else np.zeros((0, 3, 3))
+    R_nc = frames.R_ned_from_frd(R_world)
+    u_ned = optical_axis_from_quat(np.asarray(fine["desired_quat_ned_wxyz"], dtype=float)[ok])
+    u_c = np.einsum("nji,nj->ni", R_nc, u_ned)                      # R_ned_chassis^T u
+    elev = np.arctan2(-u_c[:, 2], np.hypot(u_c[:, 0], u_c[:, 1]))
+    beyond = np.maximum(np.maximum(elev - tilt_max_rad, tilt_min_rad - elev), 0.0)
+    out = beyond > 1e-9
+    dt = float(np.median(np.diff(t[ok]))) if np.count_nonzero(ok) > 1 else 0.0
+    return {"samples": int(np.count_nonzero(out)), "duration_s": float(np.count_nonzero(out) * dt),
+            "first_s": float(t[ok][out][0]) if out.any() else None,
+            "max_beyond_deg": float(np.degrees(beyond.max())) if beyond.size else 0.0}
 
 
 # ----------------------------------------------------------------------------------------------- image motion
