@@ -1,4 +1,4 @@
-"""``ptz-twin``: list, run and batch scenarios, identify the drives, reproduce the thesis.
+"""``ptz-twin``: list, show, run and batch scenarios, identify the drives, reproduce the thesis.
 
 Errors the user can fix (unknown scenario, bad --set, unreadable file, a flag's value out of range, an output
 folder that is a file or not writable, a simulation that went unstable) print one line ``ptz-twin: error: ...`` on
@@ -81,29 +81,45 @@ def _flat_metrics(m: dict[str, Any]) -> dict[str, float]:
     return {k: float(v) for k, v in flatten(m).items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
 
 
-def _summary(m: dict[str, Any]) -> str:
+_STEP_METRICS = (("amplitude_ratio", "amplitude ratio", ""), ("phase_lag_deg", "phase lag", " deg"),
+                 ("overshoot_pct", "overshoot", " %"), ("rise_time_s", "rise time 10-90 %", " s"),
+                 ("settling_time_s", "settling time 2 %", " s"))
+
+
+def _summary(m: dict[str, Any], end_to_end_s: float | None = None) -> str:
     def f(x, unit="", nd=3):
         return "-" if x is None else f"{x:.{nd}f}{unit}"
     los, roll = m.get("los_error_deg") or {}, m.get("roll_error_deg") or {}
     jit = m.get("los_jitter_deg") or {}
     img = m.get("image_motion_px") or {}
-    rows = [("scenario", m["scenario"]), ("controller", m["controller"]), ("seed", str(m["seed"])),
-            ("duration", f(m["duration_s"], " s", 1)), ("real-time factor", f(m["realtime_factor"], "x", 1)),
-            ("LOS error rms / p95 / max", f"{f(los.get('rms'))} / {f(los.get('p95'))} / {f(los.get('max'))} deg"),
-            ("LOS jitter rms / p95", f"{f(jit.get('rms'))} / {f(jit.get('p95'))} deg (the error minus its mean)"),
-            ("roll error rms / max", f"{f(roll.get('rms'))} / {f(roll.get('max'))} deg"),
-            ("attenuation vs hold", f(m.get("attenuation_db"), " dB", 1))]
+    rtf = f(m["realtime_factor"], "x", 1) + " (the stabilized run's simulation alone"
+    if end_to_end_s:
+        rtf += f"; {m['duration_s'] / end_to_end_s:.1f}x end to end: hold baseline, plots and recording included)"
+    else:
+        rtf += ")"
+    rows = [("scenario", m["scenario"]), ("controller", m["controller"]),
+            ("seed", str(m["seed"]) + (f" (the base's random sources: [base] seed = {m['base_seed']})"
+                                       if m.get("base_seed") not in (None, m["seed"]) else "")),
+            ("duration", f(m["duration_s"], " s", 1)), ("real-time factor", rtf)]
+    if not los:
+        why = next((w for w in m.get("warnings") or () if w.startswith("no statistics")), "no statistics")
+        rows.append(("statistics", why))
+        w = max(len(r[0]) for r in rows)
+        return "\n".join(f"  {k:<{w}}  {v}" for k, v in rows)
+    rows.append(("statistics window", f"t >= {m['transient_s']:g} s (start-up excluded)"))
+    rows += [("LOS error rms / p95 / max", f"{f(los.get('rms'))} / {f(los.get('p95'))} / {f(los.get('max'))} deg"),
+             ("LOS jitter rms / p95", f"{f(jit.get('rms'))} / {f(jit.get('p95'))} deg (the error minus its mean)"),
+             ("roll error rms / max", f"{f(roll.get('rms'))} / {f(roll.get('max'))} deg")]
+    if m.get("attenuation_db") is not None or m.get("los_error_hold_deg"):
+        rows.append(("attenuation vs hold", f"{f(m.get('attenuation_db'), ' dB', 1)} LOS error, "
+                     f"{f(m.get('attenuation_jitter_db'), ' dB', 1)} jitter (camera held from the desired axis)"))
     for zoom in ("wide", "tele"):
         z = img.get(zoom) or {}
         rows.append((f"image motion {zoom} rms / p95", f"{f(z.get('rms'), '', 1)} / {f(z.get('p95'), '', 1)} px/frame"))
     for axis in ("pan", "tilt"):
         a = m.get(axis) or {}
         te = a.get("tracking_error_deg") or {}
-        extra = []
-        for k, unit in (("amplitude_ratio", ""), ("phase_lag_deg", " deg"), ("overshoot_pct", " %"),
-                        ("rise_time_s", " s"), ("settling_time_s", " s")):
-            if k in a:
-                extra.append(f"{k}={f(a[k], unit, 2)}")
+        extra = [f"{label} {f(a[k], unit, 3 if unit == ' s' else 2)}" for k, label, unit in _STEP_METRICS if k in a]
         rows.append((f"{axis} tracking rms / max", f"{f(te.get('rms'))} / {f(te.get('max'))} deg, lost steps "
                      f"{int(a.get('lost_steps') or 0)}" + (", " + ", ".join(extra) if extra else "")))
     est = m.get("estimation_error_deg")
@@ -173,6 +189,40 @@ def _run_one(args: tuple) -> dict[str, Any]:
     return run(scenario, controller, duration_s=duration, seed=seed, overrides=overrides).metrics
 
 
+def _rerun_command(path: Path) -> str:
+    """The command that opens a recording, as it works from this shell: ``rerun`` when it is on PATH, else the one
+    installed beside this Python (a venv's bin/, e.g. .venv/bin/rerun after `make run`)."""
+    import shlex
+    import shutil
+    exe = shutil.which("rerun")
+    if exe is None:
+        beside = Path(sys.executable).parent / "rerun"
+        exe = str(beside) if beside.exists() else "rerun"
+        try:
+            exe = os.path.relpath(exe) if not os.path.relpath(exe).startswith("..") else exe
+        except ValueError:
+            pass
+    else:
+        exe = "rerun"
+    return f"{shlex.quote(exe)} {shlex.quote(str(path))}"
+
+
+def _warn(messages) -> None:
+    for w in messages or ():
+        print(f"ptz-twin: warning: {w}", file=sys.stderr)
+
+
+def cmd_show(a: argparse.Namespace) -> int:
+    """A built-in scenario's file, verbatim (comments included), to start one's own from."""
+    from scenarios.loader import SCENARIO_DIR, load
+    s = load(a.scenario)          # a name or a path; unknown names are the usual one-line error
+    path = Path(s.source) if s.source else SCENARIO_DIR / f"{a.scenario}.toml"
+    print(f"# ptz-twin show {a.scenario}: {path}\n# save it (ptz-twin show {a.scenario} > mine.toml), edit it, "
+          "run it with `ptz-twin run mine.toml`; every key: README.md, Scenario files")
+    print(path.read_text().rstrip("\n"))
+    return 0
+
+
 def cmd_list(_: argparse.Namespace) -> int:
     from scenarios.loader import builtin_names, load
     from twin.run import controllers
@@ -214,14 +264,18 @@ def cmd_run(a: argparse.Namespace) -> int:
               "writing the recording file only", file=sys.stderr)
         spawn = False
     from tqdm import tqdm
+    t_start = time.perf_counter()
     bar = tqdm(total=1, unit="tick", desc=s.name, leave=False, disable=a.quiet or not sys.stderr.isatty())
 
     def progress(i, n):
         bar.total = n
         bar.update(i - bar.n)
+
+    def stage(what):
+        bar.set_description(f"{s.name}: {what}")
     try:
         r = run(s, a.controller, duration_s=a.duration, seed=a.seed, overrides=overrides, progress=progress,
-                camera_fps=a.camera_fps or 0.0)
+                camera_fps=a.camera_fps or 0.0, stage=stage)
     except SimulationUnstableError as e:
         raise UserError(_unstable_message(e, overrides)) from None
     except Exception as e:
@@ -234,71 +288,163 @@ def cmd_run(a: argparse.Namespace) -> int:
     finally:
         bar.close()
     rrd = False if a.no_rrd else (Path(a.rrd) if a.rrd else True)
+    steps = ["metrics", "timeseries", "plots"] + (["recording"] if rrd or spawn else [])
+    wbar = tqdm(total=len(steps), unit="file", desc=f"{s.name}: writing", leave=False,
+                disable=a.quiet or not sys.stderr.isatty())
+
+    def writing(what):
+        wbar.set_description(f"{s.name}: writing {what}")
+        wbar.update(steps.index(what) - wbar.n if what in steps else 0)
     try:
-        paths = r.write(out, rrd=rrd, spawn=spawn)
-    except RuntimeError as e:   # the viewer started but the stream to it failed: keep the file, lose the viewer
-        if not spawn:
-            raise
-        print(f"ptz-twin: warning: --spawn: the rerun viewer did not connect ({str(e).splitlines()[0]}); "
-              "writing the recording file only", file=sys.stderr)
-        paths = r.write(out, rrd=rrd, spawn=False)
+        try:
+            paths = r.write(out, rrd=rrd, spawn=spawn, progress=writing)
+        except RuntimeError as e:   # the viewer started but the stream to it failed: keep the file, lose the viewer
+            if not spawn:
+                raise
+            print(f"ptz-twin: warning: --spawn: the rerun viewer did not connect ({str(e).splitlines()[0]}); "
+                  "writing the recording file only", file=sys.stderr)
+            paths = r.write(out, rrd=rrd, spawn=False)
+    finally:
+        wbar.close()
     print(f"ptz-twin run {s.name}  ->  {out}/")
-    print(_summary(r.metrics))
+    print(_summary(r.metrics, time.perf_counter() - t_start))
+    print(f"reproduce it with:  ptz-twin run {paths['scenario']}")
     if "recording" in paths:
-        print(f"open the recording with:  rerun {paths['recording']}")
+        print(f"open the recording with:  {_rerun_command(paths['recording'])}")
+    sys.stdout.flush()
+    _warn(w for w in r.metrics.get("warnings") or () if not w.startswith("no statistics"))   # that one is above
     return 0
 
 
+#: Flattened metrics.json keys that are settings or bookkeeping, not results: left out of a batch's aggregate
+#: (they stay in runs.csv and in each run's metrics).
+_NOT_METRICS_PREFIXES = ("seed", "base_seed", "duration_s", "transient_s", "wall_s", "realtime_factor",
+                         "image_motion_px.fps", "image_motion_px.width_px", "hold_start_pan_tilt_deg",
+                         "desired_out_of_reach.samples", "provenance.", "placement.")
+
+
+def _is_metric(key: str) -> bool:
+    """A result (aggregated over a batch), not a setting: ``key`` is none of _NOT_METRICS_PREFIXES (an entry
+    ending in "." is a whole section)."""
+    for p in _NOT_METRICS_PREFIXES:
+        if key.startswith(p) if p.endswith(".") else (key == p or key.startswith(p + ".")):
+            return False
+    return True
+
+
 def _batch(a: argparse.Namespace, s, overrides: dict, out: Path, seeds: list[int]) -> int:
+    import csv
     import numpy as np
+    from concurrent.futures import as_completed
+    from tqdm import tqdm
     jobs = a.jobs or os.cpu_count() or 1
     work = [(s.source or s.name, a.controller, a.duration, seed, overrides) for seed in seeds]
     t0 = time.perf_counter()
-    if jobs == 1:
-        results = [_run_one(w) for w in work]
-    else:
-        with ProcessPoolExecutor(max_workers=jobs) as ex:
-            results = list(ex.map(_run_one, work))
+    bar = tqdm(total=len(work), unit="run", desc=f"{s.name} --seeds {a.seeds}", leave=False,
+               disable=a.quiet or not sys.stderr.isatty())
+    try:
+        if jobs == 1:
+            results = []
+            for w_ in work:
+                results.append(_run_one(w_))
+                bar.update(1)
+        else:
+            with ProcessPoolExecutor(max_workers=jobs) as ex:
+                futures = {ex.submit(_run_one, w_): i for i, w_ in enumerate(work)}
+                by_index: dict[int, dict] = {}
+                for fut in as_completed(futures):
+                    by_index[futures[fut]] = fut.result()
+                    bar.update(1)
+                results = [by_index[i] for i in range(len(work))]
+    finally:
+        bar.close()
     wall = time.perf_counter() - t0
     flat = [_flat_metrics(m) for m in results]
-    keys = sorted({k for f in flat for k in f if k not in ("seed",)})
+    all_keys = sorted({k for f in flat for k in f if not k.startswith("provenance.")})
+    keys = [k for k in all_keys if _is_metric(k)]
     agg = {}
     for k in keys:
         vals = np.array([f[k] for f in flat if k in f])
         agg[k] = {"median": float(np.median(vals)), "p95": float(np.percentile(vals, 95)), "n": int(len(vals))}
     out.mkdir(parents=True, exist_ok=True)
+    warnings = sorted({f"seed {m['seed']}: {w}" for m in results for w in m.get("warnings") or ()})
     (out / "aggregate.json").write_text(json.dumps({"scenario": s.name, "seeds": seeds, "jobs": jobs,
-                                                    "wall_s": wall, "metrics": agg, "runs": results}, indent=2) + "\n")
-    w = max(map(len, keys))
-    print(f"ptz-twin run {s.name} --seeds {a.seeds} --jobs {jobs}: {len(seeds)} runs in {wall:.1f} s  ->  {out}/aggregate.json")
-    print(f"  {'metric':<{w}}  {'median':>12}  {'p95':>12}")
-    for k in keys:
-        print(f"  {k:<{w}}  {agg[k]['median']:>12.4g}  {agg[k]['p95']:>12.4g}")
+                                                    "wall_s": wall, "metrics": agg, "warnings": warnings,
+                                                    "runs": results}, indent=2) + "\n")
+    with open(out / "runs.csv", "w", newline="") as fh:       # one row per run, every numeric leaf
+        cols = ["seed"] + [k for k in all_keys if k != "seed"]
+        wr = csv.writer(fh)
+        wr.writerow(cols)
+        for f in flat:
+            wr.writerow(["" if f.get(k) is None else repr(f[k]) if isinstance(f.get(k), float) else f[k] for k in cols])
+    w = max(map(len, keys)) if keys else 6
+    print(f"ptz-twin run {s.name} --seeds {a.seeds} --jobs {jobs}: {len(seeds)} runs in {wall:.1f} s  ->  "
+          f"{out}/aggregate.json, {out}/runs.csv (one row per run)")
+    if not keys:
+        print("  no statistics in any run: " + (warnings[0] if warnings else "every metric is empty"))
+    else:
+        print(f"  {'metric':<{w}}  {'median':>12}  {'p95':>12}")
+        for k in keys:
+            print(f"  {k:<{w}}  {agg[k]['median']:>12.4g}  {agg[k]['p95']:>12.4g}")
+    sys.stdout.flush()
+    _warn(warnings[:5] + ([f"... and {len(warnings) - 5} more in aggregate.json"] if len(warnings) > 5 else []))
     return 0
 
 
 def cmd_identify(a: argparse.Namespace) -> int:
-    from twin.thesis.identify import identify
+    from twin.thesis.identify import identify, summary_lines, write_plot
     if a.seed < 0:
         raise UserError(f"--seed {a.seed}: expected an integer >= 0")
-    if a.out:
-        _check_out_dir("--out", Path(a.out))
+    out = Path(a.out) if a.out else Path("runs") / f"identify-{a.axis}-{time.strftime('%Y%m%d-%H%M%S')}"
+    _check_out_dir("--out" if a.out else "the default output folder", out)
     r = identify(a.axis, seed=a.seed)
-    doc = r.to_json()
-    text = json.dumps(doc, indent=2)
-    print(text)
-    if a.out:
-        out = Path(a.out)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / f"identify-{a.axis}.json").write_text(text + "\n")
+    out.mkdir(parents=True, exist_ok=True)
+    json_path, png_path = out / f"identify-{a.axis}.json", out / f"identify-{a.axis}.png"
+    json_path.write_text(json.dumps(r.to_json(), indent=2) + "\n")
+    write_plot(r, png_path)
+    print(json.dumps(r.to_json(), indent=2))      # stdout: the document (pipe it); stderr: the same for people
+    print(f"ptz-twin identify --axis {a.axis}  ->  {out}/", file=sys.stderr)
+    for line in summary_lines(r):
+        print(f"  {line}", file=sys.stderr)
+    print(f"  files: {json_path.name} (the fit, SI units in the key names), {png_path.name} (measured rate and fit)",
+          file=sys.stderr)
     return 0
+
+
+class _Heartbeat:
+    """Elapsed time on stderr (a tty only) while a long call without its own progress runs."""
+
+    def __init__(self, desc: str, quiet: bool = False):
+        from tqdm import tqdm
+        import threading
+        self.bar = tqdm(total=None, desc=desc, bar_format="{desc}: {elapsed} elapsed", leave=False,
+                        disable=quiet or not sys.stderr.isatty())
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._beat, daemon=True)
+
+    def _beat(self):
+        while not self.stop.wait(1.0):
+            self.bar.refresh()
+
+    def __enter__(self):
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self.stop.set()
+        self.thread.join()
+        self.bar.close()
+        return False
 
 
 def cmd_reproduce(a: argparse.Namespace) -> int:
     from twin.thesis.reproduce import reproduce
     out = Path(a.out) if a.out else Path("runs") / f"reproduce-{time.strftime('%Y%m%d-%H%M%S')}"
     _check_out_dir("--out" if a.out else "the default output folder", out)
-    path = reproduce(out, quick=a.quick)
+    print(f"ptz-twin reproduce: the thesis' experiments on the twin ({'quick' if a.quick else 'full'} runs; "
+          f"the full set takes several minutes on 2 cores) -> {out}/", file=sys.stderr)
+    with _Heartbeat("reproduce", a.quiet):
+        path = reproduce(out, quick=a.quick)
     print(f"report: {path}")
     return 0
 
@@ -308,6 +454,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"ptz-twin {_version()}")
     sub = p.add_subparsers(dest="command", required=True)
     sub.add_parser("list", help="the scenarios and controllers").set_defaults(func=cmd_list)
+    sh = sub.add_parser("show", help="print a scenario's TOML file (a built-in name or a path), to start your own from",
+                        description="Print a scenario file verbatim, comments included: "
+                        "`ptz-twin show boat > mine.toml`, edit, `ptz-twin run mine.toml`.")
+    sh.add_argument("scenario", help="a built-in scenario name (see `ptz-twin list`) or a path to a .toml file")
+    sh.set_defaults(func=cmd_show)
     r = sub.add_parser("run", help="run a scenario (name or path to a .toml file)")
     r.add_argument("scenario")
     r.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
@@ -326,14 +477,19 @@ def build_parser() -> argparse.ArgumentParser:
                    "(MuJoCo offscreen, headless; ~3 ms per 320x240 frame)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=cmd_run)
-    i = sub.add_parser("identify", help="the thesis' step identification (sec. 6.2) on one axis")
-    i.add_argument("--axis", choices=("pan", "tilt"), required=True)
-    i.add_argument("--seed", type=int, default=0)
-    i.add_argument("--out")
+    i = sub.add_parser("identify", help="the thesis' step identification (sec. 6.2) on one axis",
+                       description="Send a velocity-command step to one axis with the base still, record the gyro "
+                       "rate about that axis at 500 Hz and fit the thesis' model e^(-Ts) a/(s+a) (Fig. 6.5) by "
+                       "least squares; prints a and T beside the thesis' values and writes identify-<axis>.json and "
+                       "identify-<axis>.png (measured rate and fit).")
+    i.add_argument("--axis", choices=("pan", "tilt"), required=True, help="the axis to step")
+    i.add_argument("--seed", type=int, default=0, help="random seed of the sensors' noise (default 0)")
+    i.add_argument("--out", help="output folder (default runs/identify-<axis>-<time>/)")
     i.set_defaults(func=cmd_identify)
     q = sub.add_parser("reproduce", help="run the thesis' experiments and write a side-by-side report")
-    q.add_argument("--out")
+    q.add_argument("--out", help="output folder (default runs/reproduce-<time>/)")
     q.add_argument("--quick", action="store_true", help="shorter runs (for tests)")
+    q.add_argument("--quiet", action="store_true", help="no elapsed-time line")
     q.set_defaults(func=cmd_reproduce)
     return p
 

@@ -223,7 +223,7 @@ def _wrap_pi(x: float) -> float:
 
 def _settle_text(s: Scenario) -> str:
     keys = [f"{k} = {s.base[k]:g} s" for k in ("start_still_s", "fade_in_s", "start_dwell_s") if k in s.base]
-    return f" ([base] {', '.join(keys)})" if keys else ""
+    return f"the base's start-up, [base] {' + '.join(keys)}, plus " if keys else ""
 
 
 def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *, duration_s: float | None = None,
@@ -291,8 +291,8 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
     warnings: list[str] = []
     if metrics["los_error_deg"] is None:
         warnings.append(f"no statistics: the run ends at {s.duration_s:g} s, before the statistics window opens at "
-                        f"{transient:g} s (the base's start{_settle_text(s)} plus a {transient - s.settle_s:g} s "
-                        f"start-up transient); run longer than {transient:g} s")
+                        f"{transient:g} s ({_settle_text(s)}a {transient - s.settle_s:g} s controller start-up); "
+                        f"run longer than {transient:g} s")
     if s.experiment is None:
         reach = desired_out_of_reach(rec.fine, g.tilt_min_rad, g.tilt_max_rad)
         metrics["desired_out_of_reach"] = reach

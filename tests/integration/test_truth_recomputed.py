@@ -2,8 +2,9 @@
 
 * LOS error: the camera's optical axis from the *raw* MuJoCo world quaternion of the camera body (``fine``,
   ``tilt_quat_world_wxyz``: body +x, world North-West-Up -> NED by flipping y and z), the desired axis from the
-  scenario's desired Euler angles in closed form (x-column of Rz(yaw) Ry(pitch): the start-up heading is the
-  camera's at t = 0, eq. 4.29), the angle as 2 asin(|a - b| / 2).
+  scenario's desired Euler angles in closed form (x-column of Rz(yaw) Ry(pitch), yaw relative to the vessel's
+  heading: boat.toml starts still at the mean pose, so that is the recorded base's forward axis at t = 0), the angle
+  as 2 asin(|a - b| / 2).
 * Attenuation: 20 log10 of the LOS RMS of a separate hold run (same seed) over that of the stabilized run.
 * Image motion (tele): the camera's orientation interpolated on the geodesic between 200 Hz samples at the 30 fps
   frame times (scipy Rotation, rotation vectors), f_px tan(angle between consecutive optical axes) with
@@ -50,8 +51,8 @@ def _optical_axis_ned_from_raw(fine: dict) -> np.ndarray:
 
 def _desired_axis_ned(result, fine: dict) -> np.ndarray:
     _, pitch, yaw = result.scenario.desired_euler_rad
-    a0 = _optical_axis_ned_from_raw({"tilt_quat_world_wxyz": fine["tilt_quat_world_wxyz"][:1]})[0]
-    yaw = yaw + math.atan2(a0[1], a0[0])          # relative to the start-up heading
+    a0 = _optical_axis_ned_from_raw({"tilt_quat_world_wxyz": fine["base_quat_world_wxyz"][:1]})[0]
+    yaw = yaw + math.atan2(a0[1], a0[0])          # relative to the vessel's heading (the base's forward axis)
     return np.array([math.cos(pitch) * math.cos(yaw), math.cos(pitch) * math.sin(yaw), -math.sin(pitch)])
 
 

@@ -84,3 +84,36 @@ def identify(axis: str, config: TwinConfig | None = None, seed: int = 0, step_ra
     t_rel, y = t[keep] - STEP_TIME_S, rate[keep]
     a, delay, rms = fit_fopdt(t_rel, y, step_rad_s)
     return IdentificationResult(axis, a, delay, rms, rms / step_rad_s, step_rad_s, t_rel, y)
+
+
+def summary_lines(r: IdentificationResult) -> list[str]:
+    """The fit beside the thesis' values (Fig. 6.5: a = 35 rad/s, T = 25 ms), with units."""
+    t = r.to_json()["thesis"]
+    return [f"axis                {r.axis}",
+            f"step                {r.step_rad_s / DEG:g} deg/s velocity command at t = {STEP_TIME_S:g} s",
+            f"pole a              {r.a_rad_s:.1f} rad/s  (thesis {t['a_rad_s']:g} rad/s; time constant "
+            f"{1e3 / r.a_rad_s:.1f} ms)",
+            f"delay T             {r.delay_s * 1e3:.1f} ms  (thesis {t['delay_s'] * 1e3:g} ms)",
+            f"fit residual rms    {r.residual_rms_rad_s / DEG:.2f} deg/s = {100 * r.residual_rel:.1f} % of the step"]
+
+
+def write_plot(r: IdentificationResult, path) -> None:
+    """The measured gyro rate and the fitted e^(-Ts) a/(s+a) step response (matplotlib Agg, degrees at the edge)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=(9.0, 4.5), dpi=110, layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    ax.plot(r.t_s * 1e3, r.rate_rad_s / DEG, ".", ms=3, color="tab:blue", label="gyro rate (MPU-6050, 500 Hz)")
+    tt = np.linspace(float(r.t_s.min()), float(r.t_s.max()), 600)
+    ax.plot(tt * 1e3, fopdt_step(tt, r.a_rad_s, r.delay_s, r.step_rad_s) / DEG, "-", color="tab:red", lw=1.5,
+            label=f"fit: a = {r.a_rad_s:.1f} rad/s, T = {r.delay_s * 1e3:.1f} ms")
+    ax.plot(tt * 1e3, fopdt_step(tt, 35.0, 0.025, r.step_rad_s) / DEG, "--", color="gray", lw=1.0,
+            label="thesis (Fig. 6.5): a = 35 rad/s, T = 25 ms")
+    ax.axvline(0.0, color="black", lw=0.8, alpha=0.5)
+    ax.set_xlabel("time after the step command [ms]")
+    ax.set_ylabel(f"{r.axis} rate [deg/s]")
+    ax.set_title(f"{r.axis.capitalize()} velocity step of {r.step_rad_s / DEG:g} deg/s (thesis sec. 6.2)")
+    ax.grid(True, alpha=0.35)
+    ax.legend(loc="lower right", fontsize=8)
+    fig.savefig(path, dpi=110)
