@@ -1,4 +1,8 @@
-"""Rerun (rerun-sdk 0.41) recording of one run: 3D twin, optical axes, time series, optional camera video.
+"""Rerun (rerun-sdk 0.41+) recording of one run: 3D twin, optical axes, time series, optional camera video.
+
+The blueprint's "3D twin" view opens framed on the camera (``CAMERA_ENTITY``, the eye at ``EYE_OFFSET_WORLD_M`` from
+its t = 0 position) and follows it on a moving base (``EyeControls3D.tracking_entity``); check it in the viewer
+with ``make check-viewer`` (README, "Looking at a recording") when the recording changes.
 
 Uses its own ``rr.RecordingStream`` (never the global one) and the column API (``send_columns``), which is ~250x
 cheaper per row than ``log`` (docs/api_notes.md sec. 7). Entities (timeline ``sim_time``, a duration):
@@ -68,8 +72,25 @@ class _Writer:
                               columns=rr.Scalars.columns(scalars=values[ok]))
 
 
-def _blueprint(with_image: bool) -> rrb.Blueprint:
-    left = [rrb.Spatial3DView(origin="/world", contents=["+ /world/**", "- /world/camera/**"], name="3D twin")]
+#: The entity the 3D view is framed on and follows: the camera module (the tilt body).
+CAMERA_ENTITY = "/world/tilt"
+#: Where the 3D view's eye starts relative to the camera, world (North-West-Up) metres: 1.3 m to starboard (east =
+#: -west), 0.6 m aft, 0.5 m up, looking at the camera. Visual only (assumption): the gimbal (~0.15 m) and the 0.5 m
+#: optical-axis arrows then fill the middle of the view; the deck 3 m below on a mast is out of the picture.
+EYE_OFFSET_WORLD_M = (-0.6, -1.3, 0.5)
+
+
+def eye_controls(camera_pos_world_m) -> rrb.EyeControls3D:
+    """An orbital eye that looks at the camera from EYE_OFFSET_WORLD_M and follows it (tracking_entity) when the
+    base carries it away (a boat sails on, an arm swings)."""
+    c = np.asarray(camera_pos_world_m, dtype=float).reshape(3)
+    return rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=(c + np.asarray(EYE_OFFSET_WORLD_M)).tolist(),
+                             look_target=c.tolist(), eye_up=[0.0, 0.0, 1.0], tracking_entity=CAMERA_ENTITY)
+
+
+def _blueprint(with_image: bool, camera_pos_world_m=(0.0, 0.0, 0.0)) -> rrb.Blueprint:
+    left = [rrb.Spatial3DView(origin="/world", contents=["+ /world/**", "- /world/camera/**"], name="3D twin",
+                              eye_controls=eye_controls(camera_pos_world_m))]
     if with_image:
         left.append(rrb.Spatial2DView(origin="/world/camera/image", name="camera"))
     ts = rrb.TimeSeriesView
@@ -93,6 +114,7 @@ def _blueprint(with_image: bool) -> rrb.Blueprint:
             ),
             column_shares=[3, 2],
         ),
+        rrb.TimePanel(timeline=TIMELINE, state="collapsed"),   # open on sim_time, not the viewer's own log_time
         collapse_panels=True,
     )
 
@@ -218,7 +240,10 @@ def write_recording(path: str | Path, ticks: Mapping[str, Any], fine: Mapping[st
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     meta = dict(meta or {})
-    blueprint = _blueprint(camera_frames is not None)
+    cam = _arr(fine, "tilt_pos_world_m")
+    ok = np.all(np.isfinite(cam), axis=1) if cam is not None and cam.ndim == 2 and cam.shape[0] else None
+    cam0 = cam[ok][0] if ok is not None and ok.any() else np.zeros(3)
+    blueprint = _blueprint(camera_frames is not None, cam0)
     rec = rr.RecordingStream("ptz-twin")
     rec.set_log_time_enabled(False)  # only sim_time: the file does not depend on the wall clock of the writer
     if spawn and _spawn_viewer(rec):
