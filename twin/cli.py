@@ -375,8 +375,8 @@ def _batch(a: argparse.Namespace, s, overrides: dict, out: Path, seeds: list[int
         cols = ["seed"] + [k for k in all_keys if k != "seed"]
         wr = csv.writer(fh)
         wr.writerow(cols)
-        for f in flat:
-            wr.writerow(["" if f.get(k) is None else repr(f[k]) if isinstance(f.get(k), float) else f[k] for k in cols])
+        for m, f in zip(results, flat):
+            wr.writerow([m["seed"]] + ["" if f.get(k) is None else repr(f[k]) for k in cols[1:]])
     w = max(map(len, keys)) if keys else 6
     print(f"ptz-twin run {s.name} --seeds {a.seeds} --jobs {jobs}: {len(seeds)} runs in {wall:.1f} s  ->  "
           f"{out}/aggregate.json, {out}/runs.csv (one row per run)")

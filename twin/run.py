@@ -162,9 +162,8 @@ def twin_config(s: Scenario, overrides: dict[str, Any]) -> TwinConfig:
     probe = apply_overrides(TwinConfig(model=ModelConfig(mount=mount)),
                             {k: v for k, v in overrides.items() if not k.startswith("initial_")})
     check_reachable(s, probe.model.gimbal)
-    cfg = TwinConfig(model=ModelConfig(mount=mount), initial_pan_rad=s.initial_pan_rad,
-                     initial_tilt_rad=s.initial_tilt_rad)
-    return apply_overrides(cfg, overrides)
+    cfg = replace(probe, initial_pan_rad=s.initial_pan_rad, initial_tilt_rad=s.initial_tilt_rad)
+    return apply_overrides(cfg, {k: v for k, v in overrides.items() if k.startswith("initial_")})
 
 
 def vessel_heading_rad(base) -> float:

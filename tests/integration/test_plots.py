@@ -46,8 +46,12 @@ def png_size(data: bytes) -> tuple[int, int]:
 
 @pytest.mark.parametrize("optional", [True, False])
 def test_writes_valid_readable_pngs(tmp_path, optional):
-    paths = write_plots(*synthetic_run(optional=optional), tmp_path / "plots")
-    assert {p.name for p in paths} == EXPECTED
+    ticks, fine, imu, meta = synthetic_run(optional=optional)
+    meta = {**meta, "statistics_from_s": 1.0, "tilt_range_rad": (-np.pi / 2, np.radians(20.0))}
+    ticks["tilt_lost_steps"] = np.where(ticks["t_s"] > 2.0, 4.0, 0.0)
+    paths = write_plots(ticks, fine, imu, meta, tmp_path / "plots", baseline_fine=fine)
+    # no estimate exposed (a joint experiment's pid-joint): no empty estimation plot
+    assert {p.name for p in paths} == (EXPECTED if optional else EXPECTED - {"estimation.png"})
     for p in paths:
         data = p.read_bytes()
         width, height = png_size(data)
@@ -56,3 +60,18 @@ def test_writes_valid_readable_pngs(tmp_path, optional):
         img = imread(p)  # decodes the whole file: catches truncation
         assert img.shape[:2] == (height, width)
         assert float(np.std(img[..., :3])) > 0.02  # not a blank canvas
+
+
+def test_true_joint_angles_at_the_truth_rate_closed_form():
+    """Camera body = chassis . Rz(-pan) Ry(-tilt) in MuJoCo's FLU axes (pan right about down, tilt up about right):
+    the angles come back exactly, pan unwrapped through +-180 deg."""
+    from twin.outputs.plots import joint_angles_from_fine
+    t = np.linspace(0.0, 2.0, 401)
+    pan, tilt = np.radians(200.0) * t, np.radians(15.0) * np.sin(3 * t) - 0.3
+    chassis = Rotation.from_rotvec(np.column_stack((0.1 * np.sin(t), 0.05 * t, 0.2 * t)))
+    cam = chassis * Rotation.from_euler("ZY", np.column_stack((-pan, -tilt)))
+    fine = {"chassis_quat_world_wxyz": chassis.as_quat(scalar_first=True),
+            "tilt_quat_world_wxyz": cam.as_quat(scalar_first=True)}
+    p, q = joint_angles_from_fine(fine)
+    np.testing.assert_allclose(p, pan, atol=1e-9)
+    np.testing.assert_allclose(q, tilt, atol=1e-9)
