@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 export MUJOCO_GL ?= egl
 
-.PHONY: run test test-fast bench bench-stabilizers clean mutants
+.PHONY: run test test-fast bench bench-stabilizers clean mutants check-viewer
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -23,6 +23,9 @@ test-fast: $(BIN)/.installed   # unit + integration tiers (no slow regression ti
 
 mutants: $(BIN)/.installed   # curated mutation check (slow, not in `make test`): docs/mutants.md
 	CI=$${CI:-1} $(BIN)/python tests/mutation/mutants.py $(MUTANTS_ARGS)
+
+check-viewer: $(BIN)/.installed   # by hand when the recording changes: rerun's web viewer in headless Chromium (apt-get install chromium)
+	$(BIN)/python tests/viewer/check_viewer.py $(CHECK_VIEWER_ARGS)
 
 bench: $(BIN)/.installed
 	$(BIN)/python bench/bench_realtime.py
