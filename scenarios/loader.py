@@ -24,7 +24,7 @@ A scenario is declared in one file; the built-in ones sit beside this module, an
     yaw_deg = 0.0                  # azimuth relative to the vessel's heading (the base's mean heading), + to starboard
 
     [initial]                      # pan/tilt at power-on [deg] (pan from the base's forward axis, + to starboard)
-    pan_deg = 0.0                  # default: the desired yaw_deg (the camera starts pointing where it is asked)
+    pan_deg = 0.0                  # default 0: with a desired yaw_deg the camera slews there after calibrating
     tilt_deg = -5.0                # default: the desired pitch_deg
 
     [experiment]                   # optional: closed-loop joint experiment (scenarios/experiments.py)
@@ -198,7 +198,7 @@ def parse(data: dict[str, Any], name: str, source: str = "") -> Scenario:
             exp = Experiment.from_dict(data["experiment"])
         except (ValueError, TypeError) as e:
             raise ScenarioError(f"{name}: [experiment] {e}") from None
-    pan0 = _angle_deg(f"{where}: [initial] pan_deg", initial.get("pan_deg", des_deg["yaw_deg"]),
+    pan0 = _angle_deg(f"{where}: [initial] pan_deg", initial.get("pan_deg", 0.0),
                       _INITIAL_RANGE_DEG["pan_deg"]) * DEG
     tilt0 = _angle_deg(f"{where}: [initial] tilt_deg", initial.get("tilt_deg", des_deg["pitch_deg"]),
                        _INITIAL_RANGE_DEG["tilt_deg"]) * DEG

@@ -49,10 +49,10 @@ def test_desired_yaw_is_relative_to_the_vessel_heading_whatever_the_start_pan(tm
     assert math.degrees(r.ticks["pan_rad"][-1]) == pytest.approx(30.0, abs=0.3)
 
 
-def test_initial_pan_defaults_to_the_desired_yaw(tmp_path):
+def test_initial_defaults_pan_0_and_tilt_the_desired_pitch(tmp_path):
     p = _file(tmp_path, "d", 'duration_s = 1.0\n[desired]\nyaw_deg = -45.0\npitch_deg = -10.0\n')
     s = load(p)
-    assert s.initial_pan_rad == pytest.approx(-45 * DEG) and s.initial_tilt_rad == pytest.approx(-10 * DEG)
+    assert s.initial_pan_rad == 0.0 and s.initial_tilt_rad == pytest.approx(-10 * DEG)
 
 
 # ----------------------------------------------------------------------------------------------- the baseline
