@@ -8,6 +8,20 @@
 ``controller`` is a registered name (:func:`controllers`, controllers/registry.py) or any object with the ``controllers.core.interface.Controller``
 method ``step(imu, encoders, t_s) -> Command``.
 
+The desired attitude is fixed in NED: roll and pitch as given, yaw = the vessel's heading (the base's mean heading,
+:func:`vessel_heading_rad`) + ``[desired] yaw_deg``. The gimbal must reach it: the desired pitch and the initial
+tilt are checked against the tilt range (GimbalParams, overrides applied) before anything runs, and a desired axis
+that the base's motion carries out of reach during the run is counted (``metrics["desired_out_of_reach"]``) and
+warned about (``metrics["warnings"]``).
+
+The held-still baseline (``los_error_hold_deg``, ``attenuation_db``) is the same base motion with the camera held
+(HoldController) from pan/tilt that point it exactly along the desired axis at t = 0, so it measures what the
+motion alone does to the line of sight, never a start-up offset.
+
+``RunResult.write`` puts beside metrics.json a ``scenario.resolved.toml``: the whole scenario as run (base table
+with its seed, overrides merged, controller, duration, seed, every default explicit) and a ``[provenance]`` table;
+``ptz-twin run <out>/scenario.resolved.toml`` reproduces metrics.json (all but the wall-clock figures).
+
 Power-on calibration: a controller with a ``power_on_still_s`` > 0 (the predictive stack's self-calibration,
 controllers/calibration/) gets a still base for that long *before* the scenario: the base's motion is shifted by it
 (:class:`StillFirst`; the scenario's ``[calibration] still_s`` overrides the length, 0 = none: the controller then
@@ -18,10 +32,12 @@ calibration's own duration when that is longer).
 """
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
 import shutil
+import subprocess
 import tempfile
 import time
 from dataclasses import dataclass, field, replace
@@ -32,9 +48,12 @@ import numpy as np
 
 from controllers.core.interface import HoldController
 from controllers.registry import ControllerContext, make, registry
-from scenarios.loader import Scenario, load
+from controllers.core.units import DEG
+from controllers.pointing.axis import pan_tilt_from_axis
+from scenarios.loader import Scenario, ScenarioError, dump, load
 from scenarios.motion.base import BaseMotion, BaseTrajectory
-from twin.evaluation.metrics import DEFAULT_TRANSIENT_S, attenuation_db, compute_metrics
+from twin.evaluation.metrics import DEFAULT_TRANSIENT_S, attenuation_db, compute_metrics, desired_out_of_reach
+from twin.plant import frames
 from twin.plant.model import ModelConfig, MountParams
 from controllers.core.overrides import OverrideError, apply_overrides
 from twin.loop.twin import Twin, TwinConfig
@@ -68,19 +87,30 @@ class RunResult:
     # eis_shift_tele_px / eis_shift_wide_px (N, 2) sensor px (+x right, +y down), eis_roll_rad (N,) (+ = CCW).
     eis: dict[str, np.ndarray] | None = None
     video: bool = False
+    #: the held-still baseline's 200 Hz truth (same columns as ``fine``), None when no baseline ran
+    baseline_fine: dict[str, np.ndarray] | None = None
 
-    def write(self, out_dir: str | Path, rrd: bool | str | Path = True, plots: bool = True, spawn: bool = False) -> dict[str, Path]:
-        """metrics.json, timeseries.csv, PNG plots, video.mp4 (runs with ``video=True``) and (by default)
+    def resolved_scenario(self) -> dict[str, Any]:
+        """The scenario exactly as run, as the TOML table ``scenario.resolved.toml`` holds (scenarios/loader.py
+        ``dump``) with its ``[provenance]``."""
+        prov = {k: v for k, v in self.metrics.get("provenance", {}).items()
+                if v is not None and k not in ("base", "overrides")}      # those two are the file's own tables
+        return dump(replace(self.scenario, controller=self.controller), provenance=prov)
+
+    def write(self, out_dir: str | Path, rrd: bool | str | Path = True, plots: bool = True, spawn: bool = False,
+              progress: Callable[[str], None] | None = None) -> dict[str, Path]:
+        """metrics.json, scenario.resolved.toml, timeseries.csv, PNG plots, video.mp4 (runs with ``video=True``) and (by default)
         recording.rrd into out_dir.
 
         Atomic per run: everything is written into a hidden temporary folder beside the files and renamed into place
-        at the end, so an interrupted write (Ctrl-C, an error) leaves none of this run's files, whole or half."""
+        at the end, so an interrupted write (Ctrl-C, an error) leaves none of this run's files, whole or half.
+        ``progress(what)`` is called before each of them ("metrics", "plots", "recording", ...)."""
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=".ptz-twin-write-", dir=out))
         custom_rrd = None if (rrd is True or not rrd) else Path(rrd)
         try:
-            written = self._write_files(tmp, rrd, plots, spawn, custom_rrd)
+            written = self._write_files(tmp, rrd, plots, spawn, custom_rrd, progress or (lambda what: None))
             paths = {}
             for key, p in written.items():
                 final = custom_rrd if (key == "recording" and custom_rrd is not None) else out / p.name
@@ -91,18 +121,24 @@ class RunResult:
             shutil.rmtree(tmp, ignore_errors=True)
         return paths
 
-    def _write_files(self, out: Path, rrd, plots: bool, spawn: bool, custom_rrd: Path | None) -> dict[str, Path]:
-        paths = {"metrics": out / "metrics.json", "timeseries": out / "timeseries.csv"}
+    def _write_files(self, out: Path, rrd, plots: bool, spawn: bool, custom_rrd: Path | None, say) -> dict[str, Path]:
+        import tomli_w
+        paths = {"metrics": out / "metrics.json", "scenario": out / RESOLVED_NAME, "timeseries": out / "timeseries.csv"}
+        say("metrics")
         paths["metrics"].write_text(json.dumps(self.metrics, indent=2, allow_nan=False) + "\n")
+        paths["scenario"].write_text(_RESOLVED_HEADER + tomli_w.dumps(self.resolved_scenario()))
+        say("timeseries")
         write_timeseries_csv(paths["timeseries"], self.ticks, self.diagnostics)
         if plots:
+            say("plots")
             from twin.outputs.plots import write_plots
-            for p in write_plots(self.ticks, self.fine, self.imu, self.meta, out):
+            for p in write_plots(self.ticks, self.fine, self.imu, self.meta, out, baseline_fine=self.baseline_fine):
                 paths[p.stem] = p
         if self.video and self.camera_frames is not None:
             from twin.outputs.video import write_video
             paths["video"] = write_video(out / "video.mp4", self)
         if rrd or spawn:
+            say("recording")
             from twin.outputs.recording import write_recording
             target = out / (custom_rrd.name if custom_rrd is not None else "recording.rrd")
             paths["recording"] = write_recording(target, self.ticks, self.fine, self.imu, self.meta, spawn=spawn,
@@ -110,6 +146,36 @@ class RunResult:
                                                  video=paths.get("video"),
                                                  video_t_s=None if "video" not in paths else self.camera_frames[0])
         return paths
+
+
+RESOLVED_NAME = "scenario.resolved.toml"
+_RESOLVED_HEADER = ("# Written by ptz-twin run: the scenario exactly as it ran (every default explicit, the --set overrides\n"
+                    "# merged into [overrides]). `ptz-twin run THIS_FILE` reproduces metrics.json; [provenance] is\n"
+                    "# informational (ignored on load).\n")
+
+
+def package_version() -> str | None:
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version("ptz-twin")
+    except PackageNotFoundError:
+        return None
+
+
+@functools.cache
+def git_commit() -> str | None:
+    """The source tree's commit (with "-dirty" when it has uncommitted changes), None outside a git checkout."""
+    here = Path(__file__).resolve().parent
+    try:
+        head = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True, text=True,
+                              timeout=5)
+        if head.returncode != 0:
+            return None
+        dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=5)
+        return head.stdout.strip() + ("-dirty" if dirty.returncode == 0 and dirty.stdout.strip() else "")
+    except (OSError, subprocess.SubprocessError):
+        return None
 
 
 def eis_settings(s: Scenario, eis: Any, overrides: dict[str, Any]):
@@ -140,17 +206,64 @@ def _split_overrides(overrides: dict[str, Any]) -> tuple[dict[str, Any], dict[st
     return twin_o, ctrl_o
 
 
+def check_reachable(s: Scenario, gimbal) -> None:
+    """The desired pitch and the initial tilt within the gimbal's tilt range (GimbalParams.tilt_min_rad ..
+    tilt_max_rad, the model's joint range), else a ScenarioError naming the file, the key and the range in degrees.
+    On a level base the desired pitch is the tilt that holds it (eq. 5.1); a joint experiment's reference is checked
+    by the experiment itself."""
+    where = s.source or s.name
+    lo, hi = gimbal.tilt_min_rad, gimbal.tilt_max_rad
+    rng = f"the tilt range [{lo / DEG:g}, {hi / DEG:g}] deg (twin/plant/params.py GimbalParams)"
+    checks = [("[initial] tilt_deg", s.initial_tilt_rad)]
+    if s.experiment is None:
+        checks.insert(0, ("[desired] pitch_deg", s.desired_euler_rad[1]))
+    for key, v in checks:
+        if not lo - 1e-12 <= v <= hi + 1e-12:
+            raise ScenarioError(f"{where}: {key} = {v / DEG:g} is not allowed; expected an angle within {rng}")
+
+
 def twin_config(s: Scenario, overrides: dict[str, Any]) -> TwinConfig:
-    cfg = TwinConfig(model=ModelConfig(mount=MountParams(lever_arm_frd_m=s.lever_arm_frd_m)),
-                     initial_pan_rad=s.initial_pan_rad, initial_tilt_rad=s.initial_tilt_rad)
-    return apply_overrides(cfg, overrides)
+    mount = MountParams(lever_arm_frd_m=s.lever_arm_frd_m)
+    probe = apply_overrides(TwinConfig(model=ModelConfig(mount=mount)),
+                            {k: v for k, v in overrides.items() if not k.startswith("initial_")})
+    check_reachable(s, probe.model.gimbal)
+    cfg = replace(probe, initial_pan_rad=s.initial_pan_rad, initial_tilt_rad=s.initial_tilt_rad)
+    return apply_overrides(cfg, {k: v for k, v in overrides.items() if k.startswith("initial_")})
+
+
+def vessel_heading_rad(base) -> float:
+    """The vessel's heading: the base's mean heading at t = 0 (BaseTrajectory.mean_motion: the boat's mean course,
+    a program's start pose). The desired yaw is relative to it."""
+    return float(base.mean_motion(np.zeros(1)).euler_rad[0, 2])
+
+
+def _camera_yaw_rad(twin: Twin) -> float:
+    """The camera's heading at power-on (the controllers' yaw starts at 0 there, eq. 4.29)."""
+    import mujoco
+    mujoco.mj_kinematics(twin.m, twin.d)
+    return float(frames.euler_from_R_ned_from_frd(twin.body_R_ned_from_frd("tilt"))[2])
+
+
+def pointing_at_desired(twin: Twin, desired_euler_ned_rad: tuple[float, float, float]) -> tuple[float, float]:
+    """(pan, tilt) [rad] that put the optical axis on the desired one with the base at its t = 0 pose: the desired
+    axis in chassis coordinates, pan* = atan2(u_y, u_x), tilt* = asin(-u_z) (controllers/pointing/axis.py), tilt
+    clamped to the joint range."""
+    import mujoco
+    mujoco.mj_kinematics(twin.m, twin.d)
+    u_ned = frames.R_ned_from_frd_from_euler(np.asarray(desired_euler_ned_rad, dtype=float))[:, 0]
+    pan, tilt = pan_tilt_from_axis(twin.body_R_ned_from_frd("chassis").T @ u_ned)
+    g = twin.config.model.gimbal
+    return pan, min(max(tilt, g.tilt_min_rad), g.tilt_max_rad)
 
 
 def make_controller(name: str, s: Scenario, overrides: dict[str, Any], desired_fn: Callable | None,
-                    period_s: float = 0.05, truth: Any = None, drive=None):
+                    period_s: float = 0.05, truth: Any = None, drive=None,
+                    desired_euler_rad: tuple[float, float, float] | None = None):
     """A registered controller configured for scenario s (overrides apply to its config dataclass). ``truth``
-    (twin/oracle.py OracleTruth) is handed to the factories; only the oracle reads it."""
-    ctx = ControllerContext(desired_euler_rad=tuple(s.desired_euler_rad), desired_fn=desired_fn,
+    (twin/oracle.py OracleTruth) is handed to the factories; only the oracle reads it. ``desired_euler_rad``: the
+    desired attitude in the controller's frame (yaw relative to its power-on heading; default the scenario's)."""
+    des = tuple(s.desired_euler_rad if desired_euler_rad is None else desired_euler_rad)
+    ctx = ControllerContext(desired_euler_rad=des, desired_fn=desired_fn,
                             reference_fn=s.experiment.reference if s.experiment is not None else None,
                             period_s=period_s, scenario=s.name, truth=truth,
                             drive_limits=None if drive is None else {a: ramp_limits(getattr(drive, a)) for a in ("pan", "tilt")},
@@ -191,18 +304,23 @@ class StillFirst(BaseTrajectory):
                           np.where(before, z, m.euler_acc_rad_s2))
 
 
-def _truth_desired_fn(s: Scenario, twin: Twin) -> Callable[[float], tuple[float, float, float]]:
-    """Desired camera attitude in NED for the LOS truth. Yaw is relative to the camera's heading at start-up,
-    exactly as the thesis' estimator defines it (eq. 4.29 starts at 0)."""
+def _truth_desired_fn(s: Scenario, base) -> Callable[[float], tuple[float, float, float]]:
+    """Desired camera attitude in NED for the LOS truth: yaw relative to the vessel's heading."""
     if s.experiment is not None:
         exp = s.experiment
         return lambda t: exp.desired_euler(t)
-    import mujoco
-    from twin.plant import frames
-    mujoco.mj_kinematics(twin.m, twin.d)
-    yaw0 = float(frames.euler_from_R_ned_from_frd(twin.body_R_ned_from_frd("tilt"))[2])
     r, p, y = s.desired_euler_rad
-    return lambda t: (r, p, y + yaw0)
+    yaw = y + vessel_heading_rad(base)
+    return lambda t: (r, p, yaw)
+
+
+def _wrap_pi(x: float) -> float:
+    return (x + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _settle_text(s: Scenario) -> str:
+    keys = [f"{k} = {s.base[k]:g} s" for k in ("start_still_s", "fade_in_s", "start_dwell_s") if k in s.base]
+    return f"the base's start-up, [base] {' + '.join(keys)}, plus " if keys else ""
 
 
 def resolve_scenario(scenario: Scenario | str | Path, *, duration_s: float | None = None, seed: int | None = None,
@@ -238,7 +356,7 @@ def setup_twin(s: Scenario, faults: Any = None) -> TwinSetup:
     fault_list = as_faults(s.faults, f"{s.name}: [[faults]]") + as_faults(faults or (), "faults")
     base = with_base_faults(s.make_base(), fault_list)
     twin = Twin(cfg, base, seed=s.seed, faults=fault_list)
-    desired = _truth_desired_fn(s, twin)
+    desired = _truth_desired_fn(s, base)
     return TwinSetup(s, cfg, base, twin, desired, ctrl_o, tuple(fault_list))
 
 
@@ -248,8 +366,10 @@ def _needs_baseline(s: Scenario, controller_name: str) -> bool:
 
 def _hold_los(s: Scenario, cfg: TwinConfig, base: Any, meta: dict[str, Any], transient_s: float) -> dict | None:
     """``los_error_deg`` of the camera held still (motors at rest) on the same base motion, seed and twin."""
-    hold = Twin(cfg, base, seed=s.seed)
-    hrec = hold.run(HoldController(cfg.model.loop.controller_dt_s), s.duration_s, desired_fn=_truth_desired_fn(s, hold))
+    desired = _truth_desired_fn(s, base)
+    pan0, tilt0 = pointing_at_desired(Twin(cfg, base, seed=s.seed), desired(0.0))
+    hold = Twin(replace(cfg, initial_pan_rad=pan0, initial_tilt_rad=tilt0), base, seed=s.seed)
+    hrec = hold.run(HoldController(cfg.model.loop.controller_dt_s), s.duration_s, desired_fn=desired)
     return compute_metrics(hrec.ticks, hrec.fine, meta, transient_s=transient_s)["los_error_deg"]
 
 
@@ -272,7 +392,7 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
         seed: int | None = None, overrides: dict[str, Any] | None = None, baseline: bool | Mapping[str, Any] = True,
         progress: Callable[[int, int], None] | None = None, camera_fps: float = 0.0,
         camera_size: tuple[int, int] | None = None, video: bool = False, eis: Any = None,
-        faults: Any = None) -> RunResult:
+        faults: Any = None, stage: Callable[[str], None] | None = None) -> RunResult:
     """Run a scenario; ``camera_fps`` > 0 also renders the camera's tele and wide view (``camera_size`` W x H px,
     default 320 x 240) for the recording (slower). ``video=True`` renders at the video rate and size
     (twin/outputs/video.py: 30 fps, 480 x 270 unless given) for this run *and* the hold baseline (same seed), so
@@ -280,9 +400,13 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
     (:func:`eis_settings`; None: the scenario's [eis] table). ``faults`` (twin/faults/: Fault objects or [[faults]]
     tables) are injected on top of the scenario's own.
 
+    ``progress(i, n)`` counts the controller ticks of the stabilized run and then of the held-still baseline (n is
+    their sum); ``stage(what)`` is called as each starts ("stabilized run", "hold baseline").
+
     ``baseline``: True simulates the hold baseline for ``attenuation_db``; False skips it; a mapping is a baseline
     computed before by :func:`hold_baseline` for the same scenario, seed, duration and twin overrides (the caller
     keys it so), used as is."""
+    extra = dict(overrides or {})
     s = resolve_scenario(scenario, duration_s=duration_s, seed=seed, overrides=overrides)
     eis_cfg = eis_settings(s, eis, {k[len("eis."):]: v for k, v in s.overrides.items() if k.startswith("eis.")})
     ts = setup_twin(s, faults)
@@ -290,10 +414,19 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
     fault_list = list(ts.faults)
     name = controller if isinstance(controller, str) else (getattr(controller, "name", type(controller).__name__)
                                                            if controller is not None else s.controller)
+
+    def controller_for(tw: Twin, bs) -> Any:
+        # The controllers' yaw starts at 0 at power-on (eq. 4.29): their desired yaw is the NED one minus the
+        # camera's heading as built (the base's yaw at t = 0 plus the initial pan; exact on a level base, and every
+        # built-in scenario starts level: then it is yaw_deg - pan_deg); their estimate plus the camera's measured
+        # power-on heading is NED.
+        yaw_built = float(bs.sample(np.zeros(1)).euler_rad[0, 2]) + cfg.initial_pan_rad
+        des_ctrl = (s.desired_euler_rad[0], s.desired_euler_rad[1], _wrap_pi(desired(0.0)[2] - yaw_built))
+        return make_controller(name, s, ctrl_o, s.experiment.desired_euler if s.experiment else None,
+                               period_s=cfg.model.loop.controller_dt_s, truth=OracleTruth(tw, bs, desired),
+                               drive=cfg.model.drive, desired_euler_rad=des_ctrl)
     if controller is None or isinstance(controller, str):
-        ctrl = make_controller(name, s, ctrl_o, s.experiment.desired_euler if s.experiment else None,
-                               period_s=cfg.model.loop.controller_dt_s, truth=OracleTruth(twin, base, desired),
-                               drive=cfg.model.drive)
+        ctrl = controller_for(twin, base)
     elif ctrl_o:
         raise OverrideError(f"controller.* overrides ({', '.join(sorted(ctrl_o))}) apply to registered controllers "
                             f"only; configure your {type(controller).__name__} object directly")
@@ -305,15 +438,18 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
         base = StillFirst(base, pre_s)
         fault_list = [replace(f, start_s=f.start_s + pre_s) for f in fault_list]   # on the scenario's clock
         twin = Twin(cfg, base, seed=s.seed, faults=fault_list)
-        desired = _truth_desired_fn(s, twin)
         if controller is None or isinstance(controller, str):
-            ctrl = make_controller(name, s, ctrl_o, None, period_s=cfg.model.loop.controller_dt_s,
-                                   truth=OracleTruth(twin, base, desired), drive=cfg.model.drive)
+            ctrl = controller_for(twin, base)
     else:
         pre_s = 0.0
+    yaw_cam0 = _camera_yaw_rad(twin)
+    g = cfg.model.gimbal
+    # the window starts after the calibration too when it runs inside the scenario ([calibration] still_s < need)
+    transient = max(pre_s + s.settle_s, need_s) + min(DEFAULT_TRANSIENT_S, s.duration_s / 4)
     meta = {"scenario": s.name, "seed": s.seed, "duration_s": s.duration_s, "power_on_still_s": pre_s,
             "controller": name, "experiment": s.experiment.meta() if s.experiment else None, "base": base.describe(),
-            "faults": [f.describe() for f in fault_list]}
+            "faults": [f.describe() for f in fault_list], "statistics_from_s": transient,
+            "tilt_range_rad": (g.tilt_min_rad, g.tilt_max_rad)}
     if video:
         from twin.outputs.video import PANEL_SIZE_PX, VIDEO_FPS
         if camera_fps and camera_fps != VIDEO_FPS:
@@ -322,20 +458,45 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
         camera_fps = VIDEO_FPS
         camera_size = camera_size or PANEL_SIZE_PX
     cam_kw = {"camera_fps": camera_fps} if camera_size is None else {"camera_fps": camera_fps, "camera_size": tuple(camera_size)}
+    hrec = None
+    want_hold = (isinstance(baseline, Mapping) or bool(baseline)) and _needs_baseline(s, name)
+    given = dict(baseline) if isinstance(baseline, Mapping) else None
+    run_hold = (want_hold and given is None) or (video and name != "hold")
+    n_ticks = int(round((s.duration_s + pre_s) / cfg.model.loop.controller_dt_s))
+    total = n_ticks * (2 if run_hold else 1)
+
+    def part(offset: int):
+        return None if progress is None else (lambda i, n: progress(offset + i, total))
+    if run_hold:      # at the base's t = 0 pose, before the run moves it
+        pan0, tilt0 = pointing_at_desired(twin, desired(0.0))
+    if stage is not None:
+        stage("stabilized run")
     t0 = time.perf_counter()
     # the EIS's own filter powers on for the last 2.5 s of a power-on sweep (its final still dwell, >= 3 s)
-    rec = twin.run(ctrl, s.duration_s + pre_s, desired_fn=desired, progress=progress, eis=eis_cfg,
+    rec = twin.run(ctrl, s.duration_s + pre_s, desired_fn=desired, progress=part(0), eis=eis_cfg,
                    eis_start_s=max(0.0, pre_s - 2.5), **cam_kw)
     wall = time.perf_counter() - t0
-    # The controller's yaw is relative to its start-up heading (eq. 4.29 starts at 0): add the true start-up
-    # heading so that estimate and truth compare in one frame.
-    rec.ticks["est_euler_rad"][:, 2] += desired(0.0)[2] - s.desired_euler_rad[2] if s.experiment is None else 0.0
-    metrics = {"scenario": s.name, "seed": s.seed, "duration_s": s.duration_s, "controller": name,
+    if s.experiment is None:
+        rec.ticks["est_euler_rad"][:, 2] += yaw_cam0
+    metrics = {"scenario": s.name, "seed": s.seed, "base_seed": s.base.get("seed", s.seed),
+               "duration_s": s.duration_s, "controller": name,
                "wall_s": wall, "realtime_factor": (s.duration_s + pre_s) / wall if wall > 0 else None,
                "placement": rec.placement}
-    # the window starts after the calibration too when it runs inside the scenario ([calibration] still_s < need)
-    transient = max(pre_s + s.settle_s, need_s) + min(DEFAULT_TRANSIENT_S, s.duration_s / 4)
     metrics.update(compute_metrics(rec.ticks, rec.fine, meta, transient_s=transient))
+    warnings: list[str] = []
+    if metrics["los_error_deg"] is None:
+        warnings.append(f"no statistics: the run ends at {s.duration_s:g} s, before the statistics window opens at "
+                        f"{transient - pre_s:g} s ({_settle_text(s)}a {transient - pre_s - s.settle_s:g} s controller "
+                        f"start-up); run longer than {transient - pre_s:g} s")
+    if s.experiment is None:
+        reach = desired_out_of_reach(rec.fine, g.tilt_min_rad, g.tilt_max_rad)
+        metrics["desired_out_of_reach"] = reach
+        if reach["samples"]:
+            warnings.append(f"the desired axis left the gimbal's reachable set (tilt [{g.tilt_min_rad / DEG:g}, "
+                            f"{g.tilt_max_rad / DEG:g}] deg relative to the base) for {reach['duration_s']:.2f} s of "
+                            f"the run, first at t = {reach['first_s'] - pre_s:.2f} s, up to "
+                            f"{reach['max_beyond_deg']:.2f} deg beyond: the LOS error there is the gimbal's reach, "
+                            "not the stabilizer")
     if eis_cfg is not None:
         from twin.evaluation.eis_metrics import compute_eis_metrics
         metrics["eis"] = {"fps": eis_cfg.fps, "margin_fraction": eis_cfg.margin_fraction,
@@ -349,22 +510,38 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
         report = ctrl.calibration_report() if callable(getattr(ctrl, "calibration_report", None)) else None
         metrics["calibration"] = {**(report or {}), "still_s": pre_s}
     metrics["attenuation_db"] = None
-    hrec = rec if video and name == "hold" else None
-    want_hold = (isinstance(baseline, Mapping) or bool(baseline)) and _needs_baseline(s, name)
-    given = dict(baseline) if isinstance(baseline, Mapping) else None
-    if (want_hold and given is None) or (video and hrec is None):
-        hold = Twin(cfg, base, seed=s.seed)
-        hrec = hold.run(HoldController(cfg.model.loop.controller_dt_s), s.duration_s + pre_s,
-                        desired_fn=_truth_desired_fn(s, hold),
-                        **(cam_kw if video else {}))
+    metrics["attenuation_jitter_db"] = None
+    if video and name == "hold":
+        hrec = rec
+    if run_hold:
+        if stage is not None:
+            stage("hold baseline")
+        hold = Twin(replace(cfg, initial_pan_rad=pan0, initial_tilt_rad=tilt0), base, seed=s.seed)
+        hrec = hold.run(HoldController(cfg.model.loop.controller_dt_s), s.duration_s + pre_s, desired_fn=desired,
+                        progress=part(n_ticks), **(cam_kw if video else {}))
+    baseline_fine = None
     if want_hold:
-        hold_los = given if given is not None else compute_metrics(hrec.ticks, hrec.fine, meta,
-                                                                   transient_s=transient)["los_error_deg"]
+        if given is not None:
+            hold_los, hold_jit = given, None
+        else:
+            hm = compute_metrics(hrec.ticks, hrec.fine, meta, transient_s=transient)
+            hold_los, hold_jit = hm["los_error_deg"], hm["los_jitter_deg"]
+            metrics["los_jitter_hold_deg"] = hold_jit
+            metrics["hold_start_pan_tilt_deg"] = [pan0 / DEG, tilt0 / DEG]
+            baseline_fine = hrec.fine
         metrics["los_error_hold_deg"] = hold_los
         if hold_los and metrics["los_error_deg"]:
             metrics["attenuation_db"] = attenuation_db(hold_los["rms"], metrics["los_error_deg"]["rms"])
+        if hold_jit and metrics["los_jitter_deg"]:
+            metrics["attenuation_jitter_db"] = attenuation_db(hold_jit["rms"], metrics["los_jitter_deg"]["rms"])
+    metrics["warnings"] = warnings
+    metrics["provenance"] = {"package_version": package_version(), "git_commit": git_commit(),
+                             "scenario_file": s.source or None, "overrides_set": extra or None,
+                             "overrides": s.overrides or None, "base": s.base,
+                             "python_controller": None if controller is None or isinstance(controller, str)
+                             else f"{type(controller).__module__}.{type(controller).__qualname__}"}
     result = RunResult(s, name, metrics, rec.ticks, rec.fine, rec.imu, rec.diagnostics, meta, rec.camera_frames,
-                       eis=rec.eis)
+                       eis=rec.eis, baseline_fine=baseline_fine)
     if video:
         result.video, result.hold_fine, result.hold_camera_frames = True, hrec.fine, hrec.camera_frames
     return result
