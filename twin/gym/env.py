@@ -205,7 +205,7 @@ class StabilizeEnv(gym.Env):
         s = replace(self.scenario, seed=ep_seed)
         self.twin.base_trajectory = self._base = s.make_base()   # the sea of this seed, as run(seed=...) draws it
         self.twin.reset(ep_seed)
-        self.desired_fn = _truth_desired_fn(s, self.twin)
+        self.desired_fn = _truth_desired_fn(s, self._base)
         self._episode_seed, self._done, self._prev_axis = ep_seed, False, None
         obs, dropped = self._observe()
         return obs, {"t_s": self.twin.t_s, "seed": ep_seed, "imu_samples_dropped": dropped}
