@@ -339,6 +339,18 @@ def dump(s: Scenario, provenance: dict[str, Any] | None = None) -> dict[str, Any
         out["experiment"] = dataclasses.asdict(s.experiment)
     if s.overrides:
         out["overrides"] = {k: list(v) if isinstance(v, tuple) else v for k, v in s.overrides.items()}
+    if s.eis is not None:
+        out["eis"] = dict(s.eis)
+    if s.calibration_still_s is not None:
+        out["calibration"] = {"still_s": float(s.calibration_still_s)}
+    if s.faults:
+        # the [[faults]] tables as given (parsed faults hold SI fields, not the file's user units: they are only
+        # described in [provenance], and the file says so)
+        tables = [f for f in s.faults if isinstance(f, dict)]
+        if len(tables) == len(s.faults):
+            out["faults"] = tables
+        else:
+            provenance = {**(provenance or {}), "faults_not_reproduced": [f.describe() for f in s.faults]}
     if provenance:
         out["provenance"] = provenance
     return out

@@ -178,7 +178,8 @@ def git_commit() -> str | None:
         return None
 
 
-def eis_settings(s: Scenario, eis: Any, overrides: dict[str, Any]):
+def eis_settings(s: Scenario, eis: Any, overrides: dict[str, Any],
+                 desired_euler_rad: tuple[float, float, float] | None = None):
     """The EIS of this run (controllers/eis/eis.py EisSettings), or None: ``eis`` True / an EisSettings / a dict of
     its fields turns it on, False off, None follows the scenario's [eis] table; ``eis.*`` overrides apply to it.
     Its target is the scenario's desired attitude (what the MCPU is told)."""
@@ -194,7 +195,7 @@ def eis_settings(s: Scenario, eis: Any, overrides: dict[str, Any]):
     if isinstance(eis, EisSettings):
         base = eis
     else:
-        r, p, y = s.desired_euler_rad
+        r, p, y = s.desired_euler_rad if desired_euler_rad is None else desired_euler_rad
         base = EisSettings(**{**table, **(eis if isinstance(eis, dict) else {})}, desired_roll_rad=r,
                            desired_pitch_rad=p, desired_yaw_rad=y)
     return apply_overrides(base, overrides)
@@ -408,20 +409,24 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
     keys it so), used as is."""
     extra = dict(overrides or {})
     s = resolve_scenario(scenario, duration_s=duration_s, seed=seed, overrides=overrides)
-    eis_cfg = eis_settings(s, eis, {k[len("eis."):]: v for k, v in s.overrides.items() if k.startswith("eis.")})
+    eis_o = {k[len("eis."):]: v for k, v in s.overrides.items() if k.startswith("eis.")}
+    eis_settings(s, eis, eis_o)                 # checked before anything runs; built below in the MCPU's frame
     ts = setup_twin(s, faults)
     cfg, base, twin, desired, ctrl_o = ts.config, ts.base, ts.twin, ts.desired_fn, ts.controller_overrides
     fault_list = list(ts.faults)
     name = controller if isinstance(controller, str) else (getattr(controller, "name", type(controller).__name__)
                                                            if controller is not None else s.controller)
 
-    def controller_for(tw: Twin, bs) -> Any:
+    def mcpu_desired(bs) -> tuple[float, float, float]:
         # The controllers' yaw starts at 0 at power-on (eq. 4.29): their desired yaw is the NED one minus the
         # camera's heading as built (the base's yaw at t = 0 plus the initial pan; exact on a level base, and every
         # built-in scenario starts level: then it is yaw_deg - pan_deg); their estimate plus the camera's measured
-        # power-on heading is NED.
+        # power-on heading is NED. The EIS on the MCPU gets the same.
         yaw_built = float(bs.sample(np.zeros(1)).euler_rad[0, 2]) + cfg.initial_pan_rad
-        des_ctrl = (s.desired_euler_rad[0], s.desired_euler_rad[1], _wrap_pi(desired(0.0)[2] - yaw_built))
+        return (s.desired_euler_rad[0], s.desired_euler_rad[1], _wrap_pi(desired(0.0)[2] - yaw_built))
+
+    def controller_for(tw: Twin, bs) -> Any:
+        des_ctrl = mcpu_desired(bs)
         return make_controller(name, s, ctrl_o, s.experiment.desired_euler if s.experiment else None,
                                period_s=cfg.model.loop.controller_dt_s, truth=OracleTruth(tw, bs, desired),
                                drive=cfg.model.drive, desired_euler_rad=des_ctrl)
@@ -443,6 +448,7 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
     else:
         pre_s = 0.0
     yaw_cam0 = _camera_yaw_rad(twin)
+    eis_cfg = eis_settings(s, eis, eis_o, desired_euler_rad=mcpu_desired(base))
     g = cfg.model.gimbal
     # the window starts after the calibration too when it runs inside the scenario ([calibration] still_s < need)
     transient = max(pre_s + s.settle_s, need_s) + min(DEFAULT_TRANSIENT_S, s.duration_s / 4)

@@ -29,12 +29,14 @@ def test_an_interrupted_run_write_leaves_nothing(result, tmp_path, monkeypatch):
 def test_a_complete_write_has_every_file(result, tmp_path):
     out = tmp_path / "run"
     paths = result.write(out, rrd=True, plots=False)
-    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "recording.rrd", "timeseries.csv"]
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "recording.rrd", "scenario.resolved.toml",
+                                                      "timeseries.csv"]
     assert json.loads(paths["metrics"].read_text())["controller"] == "pid-joint"
     custom = tmp_path / "elsewhere" / "x.rrd"
     paths = result.write(tmp_path / "run2", rrd=custom, plots=False)
     assert paths["recording"] == custom and custom.stat().st_size > 0
-    assert sorted(p.name for p in (tmp_path / "run2").iterdir()) == ["metrics.json", "timeseries.csv"]
+    assert sorted(p.name for p in (tmp_path / "run2").iterdir()) == ["metrics.json", "scenario.resolved.toml",
+                                                                   "timeseries.csv"]
 
 
 def test_an_interrupted_faults_write_keeps_the_old_file(tmp_path, monkeypatch):

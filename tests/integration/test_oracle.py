@@ -81,7 +81,8 @@ def test_the_rate_step_bound_is_what_the_ramp_completes_in_half_an_interval():
 def test_a_step_on_a_still_base_converges_without_a_limit_cycle(step_deg):
     """The one-interval inversion alone falls into a limit cycle through the soft falling bows (the run loses
     hundreds of steps); with the rate-step bound and the braking curve it settles."""
-    s = replace(load("boat-abeam"), base={"kind": "still"}, desired_euler_rad=(0.0, (-5 - step_deg) * DEG, 0.0))
+    # boat-abeam starts at pan 90 deg, on its desired axis (yaw relative to the vessel: 90 deg = starboard)
+    s = replace(load("boat-abeam"), base={"kind": "still"}, desired_euler_rad=(0.0, (-5 - step_deg) * DEG, 90 * DEG))
     r = tr.run(s, "oracle", duration_s=4.0, seed=0, baseline=False)
     T, D = r.ticks, r.diagnostics
     late = T["t_s"] > 2.0

@@ -98,7 +98,7 @@ def test_cli_errors_are_one_clear_line(args, needle):
 
 def test_cli_run_writes_outputs_and_the_recording_verifies(tmp_path):
     out = tmp_path / "out"
-    p = _cli("run", "shakespear", "--duration", "3", "--out", str(out), "--seed", "2")
+    p = _cli("run", "shakespear", "--duration", "10", "--out", str(out), "--seed", "2")
     assert p.returncode == 0, p.stderr
     assert "LOS error" in p.stdout and "rerun " in p.stdout
     for f in ("metrics.json", "timeseries.csv", "recording.rrd", "tracking.png", "stabilization_error.png"):

@@ -47,6 +47,7 @@ pan_deg = 90.0
 tilt_deg = -5.0
 [desired]
 pitch_deg = -5.0
+yaw_deg = 90.0
 """
 SPEC = """description = "test sweep"
 scenarios = ["t-shaker.toml", "t-boat.toml"]

@@ -142,10 +142,12 @@ def saturated_fraction(result) -> dict[str, float | None]:
 
 
 def metric_row(metrics: dict[str, Any]) -> dict[str, Any]:
-    """The numeric leaves of a metrics dict as dotted keys (bools and strings dropped, None kept as a gap)."""
+    """The numeric leaves of a metrics dict as dotted keys (bools and strings dropped, None kept as a gap); the
+    run's ``provenance``, ``warnings`` and ``calibration`` report are what produced it, not results."""
     from controllers.core.overrides import flatten
     out = {}
-    for k, v in flatten(metrics).items():
+    for k, v in flatten({k: v for k, v in metrics.items()
+                         if k not in ("provenance", "warnings", "calibration")}).items():
         if k in ("scenario", "seed", "duration_s", "controller"):
             continue
         if v is None or (isinstance(v, (int, float)) and not isinstance(v, bool)):
