@@ -104,6 +104,7 @@ def _summary(m: dict[str, Any], end_to_end_s: float | None = None) -> str:
     if not los:
         why = next((w for w in m.get("warnings") or () if w.startswith("no statistics")), "no statistics")
         rows.append(("statistics", why))
+        rows.append(("LOS error rms / p95 / max", "none (no statistics window, above)"))
         w = max(len(r[0]) for r in rows)
         return "\n".join(f"  {k:<{w}}  {v}" for k, v in rows)
     rows.append(("statistics window", f"t >= {m['transient_s']:g} s (start-up excluded)"))

@@ -127,7 +127,7 @@ def test_a_run_too_short_for_statistics_says_why_in_one_line(tmp_path):
     assert m["los_error_deg"] is None and m["warnings"][0].startswith("no statistics")
     out = cli._summary(m, end_to_end_s=1.0)
     assert "no statistics: the run ends at 2.5 s, before the statistics window opens at 2.625 s" in out
-    assert "LOS error" not in out and " - / - " not in out
+    assert " - / - " not in out and "none (no statistics window, above)" in out
 
 
 def test_the_summary_says_what_the_real_time_factor_is_and_the_rerun_command_works(tmp_path):
