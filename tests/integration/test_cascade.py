@@ -100,7 +100,9 @@ def test_no_limit_cycle_after_a_large_start_up_correction_on_the_fitted_tilt():
     """A 15 deg tilt correction at start-up on boat-abeam (the camera starts at +10 deg, desired -5 deg). The
     fitted camera's tilt profile (AMAX 5 rad/s^2) follows the command slower than the rate integrator moves it:
     unscheduled, the loop falls into a limit cycle and loses steps (measured: -4.6 dB, 312 lost steps, 30 s);
-    scheduled by the drive's AMAX (CascadeSettings.accel_fraction) it settles (24.5 dB vs the thesis' 23.6)."""
+    scheduled by the drive's AMAX (CascadeSettings.accel_fraction) it settles (24.5 dB vs the thesis' 23.6). (Those
+    dB were against a held camera that started at +10 deg; the baseline now starts on the desired axis, which lowers
+    all three by the same amount: the comparisons asserted are unchanged.)"""
     o = {"initial_tilt_rad": math.radians(10.0)}
     base = run("boat-abeam", "thesis", duration_s=30.0, seed=0, overrides=o).metrics
     m = run("boat-abeam", "thesis-cascade", duration_s=30.0, seed=0, overrides=o).metrics
