@@ -363,6 +363,15 @@ class PredictiveStack:
         self.pending.append((t_s + self.config.latency_s, vp, vt))
         self._snap = (t_s, {a: RampModel.from_model(m) for a, m in self.models.items()}, list(self.pending))
 
+    def _chip_at(self, axis: str, t_a: float) -> RampModel:
+        """A copy of the chip model as it will be at t_a (after the I2C latency): its pending targets applied."""
+        m = RampModel.from_model(self.models[axis])
+        for t_arr, vp, vt in self.pending:
+            m.advance_until(t_arr)
+            m.set_target(vp if axis == "pan" else vt)
+        m.advance_until(t_a)
+        return m
+
     def _model_x_at(self, axis: str, t: float) -> float:
         """The chip model's position at a time since the previous tick (its profile replayed from the snapshot)."""
         t_snap, models, pending = self._snap
@@ -471,14 +480,7 @@ class PredictiveStack:
         # then tilt carries the axis for the pan the chip will *be at* (the tilt on the reachable arc closest to the
         # axis: axis.tilt_for_pan), so a pan that lags (or holds in the keyhole) costs at most the axis' angle from
         # the pan axis, never more than a camera held at tilt -90 deg
-        ms = {}
-        for a in ("pan", "tilt"):
-            m = RampModel.from_model(self.models[a])
-            for t_arr, vp, vt in self.pending:
-                m.advance_until(t_arr)
-                m.set_target(vp if a == "pan" else vt)
-            m.advance_until(t_a)
-            ms[a] = m
+        ms = {a: self._chip_at(a, t_a) for a in ("pan", "tilt")}
         out = {}
         bounds = self._slew_bounds(q["pan"])          # the camera's rate inside the gyro's range (survival)
         out["pan"], _ = invert_interval(ms["pan"], pan_goal - self.q0["pan"] - self.offset["pan"], pan_rate,
@@ -554,12 +556,7 @@ class PredictiveStack:
             goal = self._cal_goal[1]
             t_a = t_s + c.latency_s
             for a in ("pan", "tilt"):
-                m = RampModel.from_model(self.models[a])
-                for t_arr, vp, vt in self.pending:
-                    m.advance_until(t_arr)
-                    m.set_target(vp if a == "pan" else vt)
-                m.advance_until(t_a)
-                out[a] = move_target(m, goal[a], cal.cruise[a], c.period_s)
+                out[a] = move_target(self._chip_at(a, t_a), goal[a], cal.cruise[a], c.period_s)
         self._command(t_s, out["pan"], out["tilt"])
         return Command(out["pan"], out["tilt"], diag)
 
