@@ -49,12 +49,6 @@ class OracleTruth:
     desired_fn: object
 
 
-def joint_angles_for_axis(R_ned_chassis: np.ndarray, axis_ned: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(pan, tilt) [rad] that point the optical axis along ``axis_ned`` from chassis attitudes (N, 3, 3)."""
-    d = np.einsum("nji,nj->ni", R_ned_chassis, axis_ned)          # R_chassisᵀ d_ned
-    return np.arctan2(d[:, 1], d[:, 0]), np.arctan2(-d[:, 2], np.hypot(d[:, 0], d[:, 1]))
-
-
 class PreviewOracle:
     """The preview oracle described in the module docstring (velocity mode, at the MCPU period)."""
 

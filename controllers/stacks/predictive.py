@@ -16,11 +16,11 @@ Every MCPU tick (``period_s``, 20 Hz like the thesis):
      arrives (t_i + T + latency), and the velocity target that makes the modelled ramp land there
      (controllers/models/ramp_inversion.py, the same stability-bounded inversion as the oracle's, twin/oracle.py):
      pan first, toward pan* = atan2 of the axis in the chassis through a trajectory limited to a fraction of the
-     pan chip's AMAX (``pan_accel_fraction``); then tilt for the pan the chip will *be at* (the tilt on the
+     pan chip's AMAX (``pan_goal.accel_fraction``); then tilt for the pan the chip will *be at* (the tilt on the
      reachable arc closest to the axis, controllers/pointing/axis.py tilt_for_pan), inside the stops by
      ``tilt_margin_rad``.
 The keyhole (looking down, the axis near the pan axis, where pan* is undefined and turns arbitrarily fast): inside
-a cone of ``keyhole_half_angle_rad`` about the pan axis (left again beyond it + ``keyhole_hysteresis_rad``) pan
+a cone of ``pan_goal.keyhole_half_angle_rad`` about the pan axis (left again beyond it + its hysteresis) pan
 holds and tilt carries the axis. Because tilt = -90 deg is reachable at every pan, the error is then at most the
 axis' angle from the pan axis, which is also the error of a camera held at tilt -90 deg: never worse than holding
 still there (the shaker pointed at -90 deg, seed 0, 20 s: 3.59 deg against 4.98 held, the thesis stack 5.33).
@@ -57,12 +57,12 @@ from controllers.eis.eis import MidRanging, MidRangingSettings
 from controllers.pointing.axis import tilt_for_pan
 from controllers.pointing.pan_goal import PanGoal, PanGoalSettings
 from controllers.pointing.reference import PanUnwrapper
+# the commanded camera rate stays inside the MPU-6050's +-250 deg/s range (80 %, thesis-ff's limit): a faster slew
+# would saturate the gyro
+from controllers.stacks.feedforward import SLEW_LIMIT_RAD_S
 from controllers.models.ramp_inversion import RampModel, invert_interval, max_rate_step
 from controllers.registry import ControllerContext, UnknownControllerError, register
 
-#: the commanded joint rates stay inside the MPU-6050's +-250 deg/s range (80 %, like thesis-ff's limit,
-#: controllers/stacks/feedforward.py): a faster slew would saturate the gyro on a still base
-SLEW_LIMIT_RAD_S = math.radians(200.0)
 
 
 @dataclass(frozen=True)
@@ -79,20 +79,8 @@ class PredictiveSettings:
         trajectory stays this far inside the tilt stops (0.5 deg; clamping at the +20 deg stop loses steps; on the
         shaker pointed at +20 deg, seed 0, 20 s: LOS 3.17 / 2.83 / 2.77 deg at a margin of 1 / 0.5 / 0.25 deg, no
         lost steps; the thesis stack 3.08 deg, 68 lost).
-        keyhole_half_angle_rad, keyhole_hysteresis_rad: the cone about the pan axis where pan holds instead of
-        following atan2 (assumption: 2 deg and 0.5 deg, as controllers/pointing/axis.py AxisPointingSettings).
-        pan_accel_fraction: the pan goal is a trajectory that tracks pan* with at most this fraction of the pan
-        drive's min(AMAX, DMAX) (0 = off: pan* itself). Near the pan axis (looking down) pan* swings faster than the
-        chip can follow and an unreachable goal makes the inversion overshoot (boat-look-down seed 1: LOS 3.6 deg
-        with pan*, 1.08 with the trajectory; the oracle 1.16). 0.75 chosen on seeds 5-7 (30 s) from 0.2/0.4/0.75 x
-        AMAX 20 rad/s^2: look-down LOS 0.95/0.85/0.86 deg, nadir 2.15/1.24/1.15 deg; boat-abeam and shakespear
-        unchanged. pan_rate_limit_rad_s: its rate limit (200 deg/s: 80 % of the MPU-6050's +-250 deg/s range,
-        as controllers/pointing/axis.py PAN_RATE_LIMIT_RAD_S; the drive's VMAX if lower). pan_filter_cone_rad:
-        outside this cone about the pan axis pan* is well-conditioned (its sensitivity to the chassis' motion is
-        1/sin of the axis' angle from the pan axis: <= 2 at 30 deg, the assumption) and the trajectory is pan* itself
-        wherever the limits allow; inside, the trajectory's law (which lags by about a tick) always runs and smooths
-        pan*. Measured (30 s): shakespear seeds 0/1 tele 5.17/5.23 px with the law everywhere, 4.90/4.92 with pan*
-        itself; boat-look-down seed 1 (60 s) LOS 1.08 deg with the law, 3.6 deg with pan* itself.
+        pan_goal: the pan goal near the pan axis, the keyhole and the pan trajectory (controllers/pointing/pan_goal.py
+        PanGoalSettings: its fields, their sources and the measurements that chose them).
     """
 
     mcu_period_s: float = 0.01
@@ -102,11 +90,7 @@ class PredictiveSettings:
     imu_delay_s: float = 0.0048
     offset_tau_s: float = 1.0
     tilt_margin_rad: float = 0.5 * DEG
-    keyhole_half_angle_rad: float = 2.0 * DEG
-    keyhole_hysteresis_rad: float = 0.5 * DEG
-    pan_accel_fraction: float = 0.75
-    pan_rate_limit_rad_s: float = 200.0 * DEG
-    pan_filter_cone_rad: float = 30.0 * DEG
+    pan_goal: PanGoalSettings = field(default_factory=PanGoalSettings)
 
     def __post_init__(self) -> None:
         c = "PredictiveSettings"
@@ -118,14 +102,9 @@ class PredictiveSettings:
             raise bad(c, "estimator", self.estimator, "'quaternion' or 'thesis'")
         if not (isinstance(self.fit_order, int) and 0 <= self.fit_order <= 3):
             raise bad(c, "fit_order", self.fit_order, "an integer in [0, 3]")
-        if not (isinstance(self.pan_filter_cone_rad, (int, float)) and 0 <= self.pan_filter_cone_rad <= math.pi / 2):
-            raise bad(c, "pan_filter_cone_rad", self.pan_filter_cone_rad, "an angle in [0, pi/2] [rad]")
-        if not (isinstance(self.pan_accel_fraction, (int, float)) and 0 <= self.pan_accel_fraction <= 1):
-            raise bad(c, "pan_accel_fraction", self.pan_accel_fraction, "a number in [0, 1]")
-        if not (isinstance(self.pan_rate_limit_rad_s, (int, float)) and math.isfinite(self.pan_rate_limit_rad_s)
-                and self.pan_rate_limit_rad_s > 0):
-            raise bad(c, "pan_rate_limit_rad_s", self.pan_rate_limit_rad_s, "a finite number > 0 [rad/s]")
-        for name in ("imu_delay_s", "tilt_margin_rad", "keyhole_half_angle_rad", "keyhole_hysteresis_rad"):
+        if not isinstance(self.pan_goal, PanGoalSettings):
+            raise bad(c, "pan_goal", self.pan_goal, "a PanGoalSettings")
+        for name in ("imu_delay_s", "tilt_margin_rad"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v < 0.1):
                 raise bad(c, name, v, "a number in [0, 0.1)")
@@ -250,11 +229,9 @@ class PredictiveStack:
         self.q0: dict[str, float] | None = None
         self.offset = {"pan": 0.0, "tilt": 0.0}
         self._pan = PanUnwrapper()
-        self.in_keyhole = False
         p = c.predictive
-        self._pan_goal = PanGoal(PanGoalSettings(p.keyhole_half_angle_rad, p.keyhole_hysteresis_rad,
-                                                 p.pan_accel_fraction, p.pan_rate_limit_rad_s, p.pan_filter_cone_rad),
-                                 c.period_s, min(lim["pan"].amax_rad_s2, lim["pan"].dmax_rad_s2), lim["pan"].vmax_rad_s)
+        self._pan_goal = PanGoal(p.pan_goal, c.period_s, min(lim["pan"].amax_rad_s2, lim["pan"].dmax_rad_s2),
+                                 lim["pan"].vmax_rad_s)
         self._mr = MidRanging(c.mid_ranging_settings, c.period_s)
         R = R_body_from_ned(c.desired_roll_rad, c.desired_pitch_rad, c.desired_yaw_rad).T
         self.axis_des_ned = R[:, 0]
@@ -362,6 +339,11 @@ class PredictiveStack:
     def _command(self, t_s: float, vp: float, vt: float) -> None:
         self.pending.append((t_s + self.config.latency_s, vp, vt))
         self._snap = (t_s, {a: RampModel.from_model(m) for a, m in self.models.items()}, list(self.pending))
+
+    @property
+    def in_keyhole(self) -> bool:
+        """Whether the pan goal holds in the keyhole (controllers/pointing/pan_goal.py)."""
+        return self._pan_goal.in_keyhole
 
     def _chip_at(self, axis: str, t_a: float) -> RampModel:
         """A copy of the chip model as it will be at t_a (after the I2C latency): its pending targets applied."""
@@ -475,7 +457,6 @@ class PredictiveStack:
         d_b = axis_c(t_b)
         pan_goal, pan_rate = self._pan_goal.step(axis_c(t_b - dt), d_b, axis_c(t_b + dt), dt,
                                                  q["pan"] + qd["pan"] * (t_b - t_s), qd["pan"], offset_rad=mr[0])
-        self.in_keyhole = self._pan_goal.in_keyhole
         # 5. the ramp inversion from the chips' state when this command arrives (their pending targets applied);
         # then tilt carries the axis for the pan the chip will *be at* (the tilt on the reachable arc closest to the
         # axis: axis.tilt_for_pan), so a pan that lags (or holds in the keyhole) costs at most the axis' angle from

@@ -23,7 +23,7 @@ from scenarios.motion.base import StillBase
 from controllers.models.tmc4361a import RampLimits, VelocityRampGenerator, plan_velocity_ramp
 from twin.loop.twin import Twin, TwinConfig
 from controllers.models.ramp_inversion import RampModel, max_rate_step, root_near
-from twin.oracle import joint_angles_for_axis
+from controllers.pointing.axis import pan_tilt_from_axis
 from twin.plant.params import DriveParams
 
 DEG = math.pi / 180
@@ -37,11 +37,13 @@ def _limits(axis="tilt"):
 
 @pytest.mark.parametrize("pan_deg, tilt_deg", [(0, 0), (35, -20), (-120, 15), (170, -85), (90, -45)])
 def test_joint_angles_for_an_axis_invert_the_twins_kinematics(pan_deg, tilt_deg):
+    """pan*/tilt* of the axis in the chassis (controllers/pointing/axis.py, what predictive and the oracle use)
+    against the twin's own kinematics."""
     tw = Twin(TwinConfig(initial_pan_rad=pan_deg * DEG, initial_tilt_rad=tilt_deg * DEG), StillBase())
     mujoco.mj_kinematics(tw.m, tw.d)
     R_c = tw.body_R_ned_from_frd("chassis")[None]
     axis = tw.body_R_ned_from_frd("tilt")[:, 0][None]          # the camera's optical axis (FRD x) in NED
-    pan, tilt = joint_angles_for_axis(R_c, axis)
+    pan, tilt = (np.array([v]) for v in pan_tilt_from_axis(R_c[0].T @ axis[0]))
     q = tw.d.qpos
     assert math.remainder(pan[0] - q[tw.qadr["pan"]], 2 * math.pi) == pytest.approx(0.0, abs=1e-9)
     assert tilt[0] == pytest.approx(q[tw.qadr["tilt"]], abs=1e-9)
@@ -49,7 +51,7 @@ def test_joint_angles_for_an_axis_invert_the_twins_kinematics(pan_deg, tilt_deg)
     R_c = Rotation.from_euler("ZYX", [0.4, 0.25, -0.3]).as_matrix()[None]
     a = (R_c[0] @ Rotation.from_euler("z", pan_deg * DEG).as_matrix()
          @ Rotation.from_euler("y", tilt_deg * DEG).as_matrix())[:, 0]
-    pan, tilt = joint_angles_for_axis(R_c, a[None])
+    pan, tilt = (np.array([v]) for v in pan_tilt_from_axis(R_c[0].T @ a))
     if abs(tilt_deg) < 89:
         assert math.remainder(pan[0] - pan_deg * DEG, 2 * math.pi) == pytest.approx(0.0, abs=1e-12)
     assert tilt[0] == pytest.approx(tilt_deg * DEG, abs=1e-12)
