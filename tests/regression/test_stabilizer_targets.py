@@ -73,7 +73,7 @@ def test_robot_arm_no_lost_steps_and_the_los_floor():
 @pytest.mark.parametrize("scenario", ["boat-look-down", "boat-nadir"])
 def test_looking_down_never_worse_than_holding(scenario):
     """Per seed better than the camera held still, no lost steps; at nadir also within 1.5x of the oracle's LOS
-    (the issue's keyhole target). The look-down's 25 dB is beyond even the oracle (18.3 dB): docs/limits.md."""
+    (the issue's keyhole target). The look-down's 25 dB is beyond even the oracle (17.3 dB): docs/limits.md."""
     ms, los = _mean(scenario, "predictive", lambda m: m["los_error_deg"]["rms"], baseline=True)
     for m in ms:
         assert m["los_error_deg"]["rms"] < m["los_error_hold_deg"]["rms"]
