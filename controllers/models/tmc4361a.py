@@ -360,6 +360,47 @@ def plan_position_ramp(x0: float, v0: float, a0: float, x_target: float, limits:
     return prof
 
 
+def _eval_ahead_loop(starts, coef, tl, dt, x0, x, v, a):
+    """RampProfile._eval at tl + dt, tl + 2 dt, ... (sequential sums, as np.add.accumulate), x shifted by x0, into
+    x, v, a; returns the last time. Operation for operation the numpy path of :meth:`_RampFollower.sample_ahead`
+    (searchsorted 'right' - 1, Horner in the same order), so compiled it gives the same bits
+    (tests/unit/controllers/test_ramp_compiled.py)."""
+    t = tl
+    ns = starts.shape[0]
+    for k in range(x.shape[0]):
+        t = t + dt
+        lo, hi = 0, ns                            # first index with starts[idx] > t, minus 1
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if starts[mid] <= t:
+                lo = mid + 1
+            else:
+                hi = mid
+        i = lo - 1
+        tau = t - starts[i]
+        c0, c1, c2, c3, c4, c5, c6 = coef[i, 0], coef[i, 1], coef[i, 2], coef[i, 3], coef[i, 4], coef[i, 5], coef[i, 6]
+        x[k] = (c0 + tau * (c1 + tau * (c2 + tau * c3))) + x0
+        v[k] = c1 + tau * (c4 + tau * c5)
+        a[k] = c4 + tau * c6
+    return t
+
+
+def _compiled_eval_ahead():
+    """numba's compilation of :func:`_eval_ahead_loop` when numba is installed (the twin's dependency; a camera
+    build without it runs the numpy path), else None. PTZ_TWIN_KERNEL=python selects the numpy path too."""
+    import os
+    if os.environ.get("PTZ_TWIN_KERNEL", "numba") == "python":
+        return None
+    try:
+        from numba import njit
+    except ImportError:                           # pragma: no cover - numba is a dependency of the project
+        return None
+    return njit(cache=True)(_eval_ahead_loop)
+
+
+_eval_ahead = _compiled_eval_ahead()
+
+
 class _RampFollower:
     """The state (x, v, a, t) following a planned profile exactly; the two generators below differ in what they plan."""
 
@@ -420,13 +461,18 @@ class _RampFollower:
             if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
                 raise ValueError(f"n = {n!r} is not allowed; expected an integer >= 1")
             k = self._buf[int(n)] = np.empty(int(n) + 1)
-        # t + dt + dt + ...: the same sequential sums as n calls of advance(dt), so both paths agree exactly
-        k.fill(dt)
-        k[0] = self._tl
-        tt = np.add.accumulate(k)[1:]
-        x, v, a = self._profile._eval(tt)
-        x += self._x0
-        self._tl = float(tt[-1])
+        p = self._profile
+        if _eval_ahead is not None:               # compiled: the same operations in the same order (below)
+            x, v, a = np.empty(n), np.empty(n), np.empty(n)
+            self._tl = _eval_ahead(p._starts, p._coef, self._tl, dt, self._x0, x, v, a)
+        else:
+            # t + dt + dt + ...: the same sequential sums as n calls of advance(dt), so both paths agree exactly
+            k.fill(dt)
+            k[0] = self._tl
+            tt = np.add.accumulate(k)[1:]
+            x, v, a = p._eval(tt)
+            x += self._x0
+            self._tl = float(tt[-1])
         self._x, self._v, self._a = float(x[-1]), float(v[-1]), float(a[-1])
         return x, v, a
 

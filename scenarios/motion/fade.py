@@ -62,10 +62,11 @@ class FadeIn(BaseTrajectory):
             return m                                   # fully faded in: the inner motion itself
         mm = self.inner.mean_motion(t)
         e, e1, e2 = (a[:, None] for a in quintic_envelope(t, self.still_s, self.fade_s))
-        out = {}
+        done = (t >= self.settle_s)[:, None]           # row by row: a time's motion never depends on the other
+        out = {}                                       # times of the call (the loop samples a block of ticks)
         for x, v, a in _PAIRS:
             dx, dv, da = (getattr(m, f) - getattr(mm, f) for f in (x, v, a))
-            out[x] = getattr(mm, x) + e * dx
-            out[v] = getattr(mm, v) + e1 * dx + e * dv
-            out[a] = getattr(mm, a) + e2 * dx + 2 * e1 * dv + e * da
+            out[x] = np.where(done, getattr(m, x), getattr(mm, x) + e * dx)
+            out[v] = np.where(done, getattr(m, v), getattr(mm, v) + e1 * dx + e * dv)
+            out[a] = np.where(done, getattr(m, a), getattr(mm, a) + e2 * dx + 2 * e1 * dv + e * da)
         return BaseMotion(t, **out)

@@ -38,22 +38,45 @@ class BaseServoPart:
     """The 6-DOF base along its trajectory: servo targets and inverse-dynamics feed-forward for every step.
 
     References are evaluated every truth period and interpolated linearly in between (the motion's content is
-    < 5 Hz, so the 5 ms interpolation error is ~1e-6 of its amplitude; the nodes include the ticks).
+    < 5 Hz, so the 5 ms interpolation error is ~1e-6 of its amplitude; the nodes include the ticks). The
+    trajectory is sampled for a block of ``BLOCK_TICKS`` ticks at once (one vectorized call instead of one per
+    tick): a time's motion never depends on the other times of the call (tests/unit/scenarios/
+    test_batch_sampling.py), so the references are the same numbers as tick by tick. The feed-forward needs the
+    mass matrix and bias force at each tick's own state, so it stays per tick.
     """
 
     TICK_SIGNALS = {"base_ref_q": 6}
+    #: ticks per trajectory call (1 s at the thesis' 20 Hz; the trajectory is defined at every time, so a block may
+    #: reach past the end of the run)
+    BLOCK_TICKS = 20
 
     def __init__(self, physics, trajectory, schedule):
         self.drive = BaseDrive(physics)
         self.physics, self.trajectory = physics, trajectory
+        self.n_tick = schedule.n_tick
         self.nodes = np.arange(0, schedule.n_tick + 1, schedule.n_truth)
         self.W = interp_matrix(schedule.n_tick, self.nodes)
         self.q_ref = self.ff = None
+        self._blk_s0, self._blk_n, self._blk = -1, 0, None
 
-    def before_tick(self, t_s: float, h: float) -> None:
-        q_n, qd_n, qdd_n = base_refs(self.trajectory.sample(t_s + h * self.nodes))
-        W = self.W
-        self.q_ref, qd_ref, qdd_ref = W @ q_n, W @ qd_n, W @ qdd_n
+    def _block(self, step_index: int, h: float) -> None:
+        """Sample the trajectory at the nodes of ticks step_index, step_index + n_tick, ... (BLOCK_TICKS of them),
+        each tick's node times formed exactly as a single tick's (t_s + h * nodes)."""
+        B, n = self.BLOCK_TICKS, self.n_tick
+        t_ticks = (step_index + n * np.arange(B)) * h
+        t_nodes = t_ticks[:, None] + h * self.nodes[None, :]
+        q_n, qd_n, qdd_n = base_refs(self.trajectory.sample(t_nodes.ravel()))
+        k = len(self.nodes)
+        self._blk = tuple(np.matmul(self.W, x.reshape(B, k, 6)) for x in (q_n, qd_n, qdd_n))
+        self._blk_s0, self._blk_n = step_index, B
+
+    def before_tick(self, step_index: int, h: float) -> None:
+        j, r = divmod(step_index - self._blk_s0, self.n_tick)
+        if self._blk is None or step_index < self._blk_s0 or r or j >= self._blk_n:
+            self._block(step_index, h)
+            j = 0
+        q, qd, qdd = self._blk
+        self.q_ref, qd_ref, qdd_ref = q[j], qd[j], qdd[j]
         self.ff = self.drive.feedforward(self.physics, qd_ref, qdd_ref)
 
     def publish(self, T, i: int) -> None:
@@ -88,8 +111,8 @@ class ImuPart:
 
     TICK_SIGNALS: dict[str, int] = {}
 
-    def __init__(self, params, seed: int, n_tick: int):
-        self.sensor = Mpu6050(params, seed=seed)   # SeedSequence(seed).spawn(3): see scenarios/seeding.py
+    def __init__(self, params, seed: int, n_tick: int, compiled: bool = False):
+        self.sensor = Mpu6050(params, seed=seed, compiled=compiled)   # SeedSequence(seed).spawn(3): see scenarios/seeding.py
         self.raw = np.empty((n_tick, 6))     # gyro (3), accel (3) in the sensor frame, per physics step
         self.raw_t = np.empty(n_tick)         # the time of the state each sample belongs to
         self.filled = False

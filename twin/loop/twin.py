@@ -39,6 +39,7 @@ from twin.sensors.imu import Mpu6050Params
 from twin.sensors.specific_force import true_specific_force_step
 
 
+_BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 #: the per-step kernels TwinConfig.kernel may name
 KERNELS = ("numba", "python")
 
@@ -113,7 +114,7 @@ class Twin:
                     self.act[axis + "_stepper_nl"])
         self.drive_parts = [DrivePart(a, self.drives[a], d.qpos, self.qadr[a], self.qadr[a + "_motor"])
                             for a in ("pan", "tilt")]
-        self.imu_part = ImuPart(cfg.imu, self.seed, sch.n_tick)
+        self.imu_part = ImuPart(cfg.imu, self.seed, sch.n_tick, compiled=cfg.kernel == "numba")
         self.imu = self.imu_part.sensor
         self.truth = TruthPart(self.physics, sch.n_tick // sch.n_truth)
         self.body = self.truth.ids
@@ -235,7 +236,7 @@ class Twin:
         else:
             self._mcpu_messages.append((s0 + self.schedule.n_latency, command))
         self._drive_faults(t_i)
-        self.base_part.before_tick(t_i, h)
+        self.base_part.before_tick(s0, h)
         if mcu is None:
             for dp in self.drive_parts:
                 dp.before_tick(s0, n_tick)
@@ -434,8 +435,9 @@ class Twin:
 
     def _check_stable(self, t_s: float) -> None:
         d = self.d
-        bad = int(d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
-        if bad or not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()) or np.abs(d.qvel).max() > 1e4:
+        bad = int(d.warning[_BADQACC].number)
+        # one reduction each: a NaN makes the max NaN (the comparison False), an inf in qpos makes the sum non-finite
+        if bad or not np.abs(d.qvel).max() <= 1e4 or not math.isfinite(d.qpos.sum()):
             raise SimulationUnstableError(
                 f"the simulation went unstable near t = {t_s:.3f} s (bad-acceleration warnings: {bad}, "
                 f"max |qvel| = {np.nan_to_num(np.abs(d.qvel), nan=np.inf).max():.3g}); soften the belts "

@@ -85,11 +85,40 @@ class _Path:
         self.sigma_rw = np.repeat([s.rw_si for s in sensors], 3) / math.sqrt(rate_hz)          # walk step
         self.white, self.walk = bool(self.sigma_w.any()), bool(self.sigma_rw.any())
         self.rng, self.rw = rng, np.zeros((1, k))
+        self.compiled = False
+
+    def use_compiled(self) -> None:
+        """Run the per-sample arithmetic compiled (twin/sensors/imu_compiled.py, the same bits) when the temperature
+        is constant; a temperature ramp keeps the numpy path."""
+        if self.ramp != 0.0:
+            return
+        from twin.sensors import imu_compiled as C
+        self._c = C
+        self._bank = C.filter_bank(self.filters, self.zi_unit)
+        self._ZI = np.zeros((len(self.filters), self._bank[0].shape[1] - 1, 3))
+        self._nobias = np.zeros((1, self.k))
+        self._noz = np.zeros((1, 2 * self.k))
+        self.compiled = True
+
+    def _run_compiled(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        m, k = x.shape[0], self.k
+        z = self.rng.standard_normal((m, 2 * k)) if (self.white or self.walk) else self._noz
+        u = np.empty((m, k))
+        bias = np.empty((m, k)) if self.walk else self._nobias
+        init = self.zi is None
+        B, A, ZU, C0 = self._bank
+        self._c.path_run(x @ self.mt, self.scale_const, self.bias_const, z, k, self.sigma_rw, self.sigma_w, self.walk,
+                         self.white, self.rw[0], self.clip_si, init, B, A, ZU, C0, self._ZI, u, bias)
+        if init:
+            self.zi = self._ZI        # marks the filters as started (the numpy path is not used once compiled)
+        return u, (bias if self.walk else self.bias_const), self.t0_c
 
     def run(self, x: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | float]:
         """Filtered signal (m, k), total offset ((m, k) or (k,)) and temperature at each internal sample."""
         if x.shape[0] == 0:
             return np.zeros((0, self.k)), np.zeros((0, self.k)), np.zeros(0)
+        if self.compiled:
+            return self._run_compiled(x)
         if self.ramp == 0.0:
             temp, scale, bias = self.t0_c, self.scale_const, self.bias_const
         else:
@@ -141,7 +170,8 @@ class Mpu6050:
     full :class:`ImuBatch` of the latest call.
     """
 
-    def __init__(self, params: Mpu6050Params | None = None, seed: int = 0, unit: Mpu6050Unit | None = None) -> None:
+    def __init__(self, params: Mpu6050Params | None = None, seed: int = 0, unit: Mpu6050Unit | None = None,
+                 compiled: bool = False) -> None:
         if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or seed < 0:
             _fail("Mpu6050", "seed", seed, "an integer >= 0")
         p = self.params = params if params is not None else Mpu6050Params()
@@ -163,6 +193,9 @@ class Mpu6050:
             self._gyro = _Path(p, p.gyro_rate_hz, (gyro,), np.random.default_rng(ss_a))
             self._accel = _Path(p, ACCEL_RATE_HZ, (accel,), np.random.default_rng(ss_b))
             self._accel_last: tuple | None = None  # (v, bias, temp) of the latest accel sample, rows of 1
+        if compiled:                                        # twin/sensors/imu_compiled.py: the same numbers
+            for path in ((self._both,) if self._kg == self._ka else (self._gyro, self._accel)):
+                path.use_compiled()
         self._div = 1 + p.smplrt_div
         self._g_sens = p.gyro_g_sensitivity_rad_s_per_m_s2
         self._dt_s = 1.0 / p.input_rate_hz
