@@ -17,6 +17,7 @@ Run: .venv/bin/python bench/bench_realtime.py [--quick]
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 import time
@@ -45,6 +46,65 @@ def hold_rtf(cfg, s, kernel: str) -> float:
     t0 = time.perf_counter()
     twin.run(HoldController(), DUR)
     return rtf(DUR, time.perf_counter() - t0)
+
+
+def hold_split(cfg, s) -> tuple[float, float]:
+    """(whole run, compiled kernel alone) wall seconds of the hold run, best of two."""
+    import twin.loop.kernel as K
+    f, acc, best = K.substeps, [0.0], None
+
+    def timed(*a):
+        t0 = time.perf_counter()
+        try:
+            return f(*a)
+        finally:
+            acc[0] += time.perf_counter() - t0
+    K.substeps = timed
+    try:
+        for _ in range(2):
+            acc[0] = 0.0
+            twin = Twin(cfg, s.make_base(), seed=0)
+            t0 = time.perf_counter()
+            twin.run(HoldController(), DUR)
+            run = (time.perf_counter() - t0, acc[0])
+            best = run if best is None or run[0] < best[0] else best
+    finally:
+        K.substeps = f
+    return best
+
+
+def bare_replay(cfg, s) -> tuple[float, bool]:
+    """Bare MuJoCo on the same model AND the same motion: the hold run's per-step ``ctrl`` and ``qfrc_applied``
+    (recorded on the reference kernel, bit-identical to the compiled one) replayed by ``mujoco.rollout`` (C, no
+    Python per step) from the run's initial state. Returns (wall seconds, final qpos identical to the run's).
+    Stepping the model at rest instead (``bare_static_rtf``) flatters bare MuJoCo: its constraint solver then needs
+    0 iterations per step, 1.2 on average during the boat run."""
+    import numpy as np
+    from mujoco import rollout
+    twin = Twin(twin_config(s, {"kernel": "python"}), s.make_base(), seed=0)
+    m, d = twin.m, twin.d
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state0 = np.empty(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, d, state0, spec)
+    warm0 = d.qacc_warmstart.copy()
+    controls, step = [], twin._step
+
+    def recorded() -> None:
+        controls.append(np.concatenate((d.ctrl, d.qfrc_applied)))
+        step()
+    twin._step = recorded
+    twin.run(HoldController(), DUR)
+    q_end = d.qpos.copy()
+    cspec = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_QFRC_APPLIED
+    u = np.array(controls)[None]
+    d2 = mujoco.MjData(m)
+    best, same = math.inf, False
+    for _ in range(2):
+        t0 = time.perf_counter()
+        states, _ = rollout.rollout(m, d2, state0[None], u, control_spec=cspec, initial_warmstart=warm0[None])
+        best = min(best, time.perf_counter() - t0)
+        same = bool(np.array_equal(states[0, -1, 1:1 + m.nq], q_end))   # FULLPHYSICS: time, then qpos
+    return best, same
 
 
 def budget(controller: str, dur: float) -> dict[str, float]:
@@ -97,17 +157,29 @@ def main() -> None:
     Twin(cfg, s.make_base(), seed=0).run(HoldController(), 0.1)     # numba: load (or compile) the kernel
     res["first_call_s"] = time.perf_counter() - t0
 
-    res["hold_rtf"] = hold_rtf(cfg, s, cfg.kernel)
+    whole_s, kernel_s = hold_split(cfg, s)
+    res["hold_rtf"] = rtf(DUR, whole_s)
+    res["hold_kernel_only_rtf"] = rtf(DUR, kernel_s)
+    n_ticks = DUR / cfg.model.loop.controller_dt_s
+    res["hold_python_us_per_tick"] = (whole_s - kernel_s) / n_ticks * 1e6
+    replay_s, res["bare_replay_identical"] = bare_replay(cfg, s)
+    res["bare_rtf"] = rtf(DUR, replay_s)
     bare = Twin(cfg, s.make_base(), seed=0)
     n = int(DUR / cfg.model.loop.physics_dt_s)
     t0 = time.perf_counter()
     mujoco.mj_step(bare.m, bare.d, n)
-    res["bare_rtf"] = rtf(DUR, time.perf_counter() - t0)
+    res["bare_static_rtf"] = rtf(DUR, time.perf_counter() - t0)
     res["hold_over_bare"] = res["hold_rtf"] / res["bare_rtf"]
+    res["hold_over_bare_ceiling"] = res["hold_kernel_only_rtf"] / res["bare_rtf"]
     res["hold_python_kernel_rtf"] = hold_rtf(cfg, s, "python")
-    print(f"[1] hold, {DUR:.0f} s boat: {res['hold_rtf']:6.1f}x real time | bare mj_step: {res['bare_rtf']:6.1f}x | "
-          f"hold/bare = {res['hold_over_bare']:.2f} (target >= 0.75) | python kernel: "
-          f"{res['hold_python_kernel_rtf']:.1f}x | kernel first call {res['first_call_s']:.2f} s")
+    print(f"[1] hold, {DUR:.0f} s boat: {res['hold_rtf']:6.1f}x real time | bare MuJoCo, the same motion replayed by "
+          f"mujoco.rollout: {res['bare_rtf']:6.1f}x (final state identical: {res['bare_replay_identical']}) | "
+          f"hold/bare = {res['hold_over_bare']:.2f} (target >= 0.75)")
+    print(f"    compiled kernel alone (mj_step + the accelerometer's two evaluations + steppers + truth): "
+          f"{res['hold_kernel_only_rtf']:.1f}x = {res['hold_over_bare_ceiling']:.2f} of bare (the ceiling with no "
+          f"Python at all) | Python per 50 ms tick: {res['hold_python_us_per_tick']:.0f} us")
+    print(f"    bare mj_step of the model at rest (solver idle): {res['bare_static_rtf']:.1f}x | reference (Python) "
+          f"kernel: {res['hold_python_kernel_rtf']:.1f}x | kernel first call {res['first_call_s']:.2f} s")
 
     for key, ctrl, target in (("thesis_rtf", "thesis", 60), ("complementary_rtf", "thesis-complementary", 120)):
         r = run("boat", ctrl, duration_s=DUR, baseline=False)

@@ -37,10 +37,13 @@ class BaseDrive:
         self.act = np.array([m.name2id(f"{j}_servo", "actuator") for j in BASE_JOINTS])
         self.kv = -m.actuator_biasprm[self.act, 2].copy()
         self._M = np.zeros((m.nv, m.nv))
+        self._ix = np.ix_(self.dofs, self.dofs)
+        self._m, self._d = physics.model.ptr, physics.data.ptr
+        self._bias = physics.data.ptr.qfrc_bias            # a view into mjData, taken once
 
     def feedforward(self, physics, qd_ref: np.ndarray, qdd_ref: np.ndarray) -> np.ndarray:
         """(N, 6) generalized forces for the base dofs, with M and the bias force taken at the current state."""
-        mujoco.mj_fullM(physics.model.ptr, physics.data.ptr, self._M)
-        M_bb = self._M[np.ix_(self.dofs, self.dofs)]
-        bias = physics.data.qfrc_bias[self.dofs]
+        mujoco.mj_fullM(self._m, self._d, self._M)
+        M_bb = self._M[self._ix]
+        bias = self._bias[self.dofs]
         return qdd_ref @ M_bb.T + bias + qd_ref * self.kv
