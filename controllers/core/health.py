@@ -96,6 +96,18 @@ class ImuGuard:
         self.flags = dict.fromkeys(IMU_FLAGS, False)
         self.filled = 0
 
+    @property
+    def last_good(self) -> np.ndarray | None:
+        """(t, gyro (3), accel (3)) of the last sample passed on (what a warm start resumes from)."""
+        return None if self._last_good is None else self._last_good.copy()
+
+    def resume(self, last_good) -> None:
+        """After a restart: continue from a retained last sample, so that the samples the FIFO kept through the
+        downtime are bridged to it (a gap <= max_fill_s) instead of starting a new stream."""
+        row = np.asarray(last_good, dtype=float) if last_good is not None else None
+        if row is not None and row.shape == (7,) and np.isfinite(row).all():
+            self._last_good, self._last_raw = row.copy(), row.copy()
+
     def filter(self, imu: ImuChunk) -> ImuChunk:
         s = self.s
         self.flags = dict.fromkeys(IMU_FLAGS, False)
@@ -255,8 +267,14 @@ class RetainedState:
     yaw_rad: float = math.nan
     pan_encoder_rad: float = math.nan
     #: the estimator's own filter state, if it has one (the thesis Kalman's x and P: a restart keeps its
-    #: converged covariance instead of the start-up one)
+    #: converged covariance instead of the start-up one; the quaternion filter's q and bias)
     filter_state: tuple | None = None
+    #: the last IMU sample the guard passed on, (t, gyro (3), accel (3)): the restarted guard bridges the FIFO's
+    #: samples of the downtime to it (:meth:`ImuGuard.resume`)
+    imu_last_sample: np.ndarray | None = None
+    #: the stack's own model of what it commands (predictive: its chip models and the targets in flight), so
+    #: that the drives' motion during the downtime (they keep the last target) is predicted, not re-learned
+    stack_state: dict | None = None
 
     @property
     def valid(self) -> bool:

@@ -241,10 +241,27 @@ class PredictiveStack:
         warm = getattr(self, "retained", None) is not None and self.retained.valid
         if warm:
             self._calib = prev if (prev is not None and prev.done) else None
+            self._restore(self.retained.stack_state)
         else:
             self._calib = self._make_calibration()
         self._cal_goal: tuple[int, dict[str, float]] | None = None
         self._health_reset()
+
+    def _retain(self) -> dict:
+        """What the MCU's retained RAM keeps of the chip models (module doc of controllers/core/health.py): the
+        chips keep their last target through a restart, so the restarted models must know it."""
+        return {"models": {a: RampModel.from_model(m) for a, m in self.models.items()},
+                "pending": list(self.pending), "q0": dict(self.q0), "offset": dict(self.offset),
+                "pan_unwrap": (self._pan.unwrapped_rad, self._pan._last_wrapped_rad), "snap": self._snap}
+
+    def _restore(self, st: dict | None) -> None:
+        if not st:
+            return
+        self.models = {a: RampModel.from_model(m) for a, m in st["models"].items()}
+        self.pending = deque(st["pending"])
+        self.q0, self.offset = dict(st["q0"]), dict(st["offset"])
+        self._pan.unwrapped_rad, self._pan._last_wrapped_rad = st["pan_unwrap"]
+        self._snap = st["snap"]
 
     # ------------------------------------------------------------------ survival (controllers/core/health.py)
     def _health_reset(self) -> None:
@@ -256,6 +273,8 @@ class PredictiveStack:
         self._ticks = health.TickMonitor(self.config.period_s)
         self._last: Command | None = None
         self._measured = {"pan": True, "tilt": True}
+        if self._warm:                          # bridge the FIFO's samples of the downtime to the retained one
+            self._imu_guard.resume(self.retained.imu_last_sample)
 
     def _health_inputs(self, imu: ImuChunk, encoders: EncoderReading, t_s: float) -> tuple[ImuChunk, EncoderReading]:
         """The chunk cleaned, the encoders gated against the chip models (after _advance_models); a warm start
@@ -267,13 +286,20 @@ class PredictiveStack:
             pred = {a: self.models[a].x + self.q0[a] + self.offset[a] for a in ("pan", "tilt")}
         encoders, self._measured = self._enc_guard.filter(encoders, pred, wrap={"pan": True})
         if self._warm and math.isfinite(encoders.pan_rad):
-            self._warm_start(encoders.pan_rad)
+            self._warm_start(encoders.pan_rad, imu)
         return imu, encoders
 
-    def _warm_start(self, pan_rad: float) -> None:
+    def _warm_start(self, pan_rad: float, imu: ImuChunk) -> None:
+        """The retained attitude, bias and accelerometer correction. If the chunk continues the retained last
+        sample (the FIFO kept the downtime's samples, the guard bridged what it lost), the estimator resumes at
+        that sample and integrates the downtime: the whole rotation, the chassis' own included. Else (the FIFO was
+        reset) the heading is the retained one plus the pan turned since (the chassis' turn is not observable)."""
         est, r = self.estimator, self.retained
         bx, by, bz = r.gyro_bias_sensor_rad_s
-        yaw = r.heading_now(pan_rad)
+        last = r.imu_last_sample
+        h = self._imu_guard.s.sample_period_s
+        resumed = last is not None and len(imu) > 0 and float(imu.t_s[0]) - float(last[0]) <= 1.5 * h
+        yaw = r.yaw_rad if resumed else r.heading_now(pan_rad)
         est.calibrating, est.calibration_still = False, True
         est._initialized = True                          # the retained attitude, not one accelerometer sample's
         if isinstance(est, QuaternionAttitude):
@@ -283,6 +309,10 @@ class PredictiveStack:
                 est.start_calibrated(R_body_from_ned(r.roll_rad, r.pitch_rad, yaw).T, [bx, by, bz], cal.correction())
             est.bias = [bz, by, -bx]                     # sensor (X_s, Y_s, Z_s) -> FRD (Z_s, Y_s, -X_s)
             est.q = quat_from_R(R_body_from_ned(r.roll_rad, r.pitch_rad, yaw).T)
+            if resumed and r.filter_state is not None:   # exactly the retained quaternion and bias
+                est.q, est.bias = tuple(r.filter_state[0]), list(r.filter_state[1])
+            if resumed:
+                est.t_last_s = float(last[0])
         else:
             est.gyro_bias_rad_s = [bx, by, bz]
             est._set_angles(r.roll_rad, r.pitch_rad)
@@ -319,6 +349,10 @@ class PredictiveStack:
                               else self.estimator.gyro_bias_rad_s)
             d = cmd.diagnostics
             self.retained.store(bias, d["est_roll_rad"], d["est_pitch_rad"], d["est_yaw_rad"], pan_rad)
+            if isinstance(self.estimator, QuaternionAttitude):
+                self.retained.filter_state = (tuple(self.estimator.q), list(self.estimator.bias))
+            self.retained.imu_last_sample = self._imu_guard.last_good
+            self.retained.stack_state = self._retain()
         diag = dict(cmd.diagnostics)
         diag.update({k: float(v) for k, v in flags.items()})
         diag["health_imu_filled_samples"] = float(self._imu_guard.filled)

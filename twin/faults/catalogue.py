@@ -434,14 +434,23 @@ class TickOverrun(Fault):
 @register_fault("mcpu_restart")
 @dataclass(frozen=True)
 class McpuRestart(Fault):
-    """The controller host restarts: for ``duration_s`` no tick runs (no command: the drives keep the last target;
-    the IMU samples are lost), then the controller's state is reset (``reset(seed)``) and it runs again.
-    Assumption: 0.2 s (a watchdog reset). What survives a restart is the controller's business (its non-volatile
-    store, controllers/core/health.py)."""
+    """The controller host restarts: for ``duration_s`` no tick runs (no command: the drives keep the last target),
+    then the controller's state is reset (``reset(seed)``) and it runs again. Assumption: 0.2 s (a watchdog reset).
+    What survives a restart is the controller's business (its non-volatile store, controllers/core/health.py).
+
+    ``fifo``: the MPU-6050 is a separate chip on the I2C bus, which a watchdog reset of the MCPU does not reset: it
+    samples on into its FIFO, which keeps the newest 1024 // 12 = 85 frames (RM-MPU-6000A register 116), and the
+    restarted MCPU reads them at its first tick ("kept", default; assumption: the boot code reads the FIFO before
+    it re-configures the IMU) or resets the FIFO at boot (USER_CTRL FIFO_RESET, register 106: "reset", the
+    downtime's samples lost)."""
 
     LAYER = "host"
     DETECTED_BY = ("health_restart",)
     duration_s: float = 0.2
+    fifo: str = "kept"
+
+    def _check(self, o: str) -> None:
+        _choice(o, "fifo", self.fifo, ("kept", "reset"))
 
 
 # =========================================================================================== base

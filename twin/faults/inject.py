@@ -92,7 +92,8 @@ class FaultInjector:
     def imu(self, chunk: ImuChunk, t_s: float) -> ImuChunk:
         """What the MCPU reads at the tick at t_s instead of ``chunk`` (the MPU-6050's output since the last)."""
         chunk = self._sample_faults(chunk)
-        if self._down(t_s, restart_only=True):            # rebooting: the FIFO is reset at boot, samples lost
+        rebooting = [f for f in self._of(McpuRestart) if f.active(t_s)]
+        if rebooting and all(f.fifo == "reset" for f in rebooting):   # the FIFO reset at boot: samples lost
             self.samples_lost += len(chunk)
             self._carry.clear()
             return ImuChunk.empty()
@@ -107,7 +108,7 @@ class FaultInjector:
                     return self._with_carry(ImuChunk.empty())
                 self._carry.append(chunk)
                 return ImuChunk.empty()
-        stalled = any(f.active(t_s) for f in self._of(ImuFifoOverflow))
+        stalled = bool(rebooting) or any(f.active(t_s) for f in self._of(ImuFifoOverflow))   # nobody reads
         if stalled or self._fifo_holding:
             n0 = self.fifo.frames_lost
             for c in self._carry + [chunk]:
