@@ -22,7 +22,9 @@ show them, twin/faults/catalogue.py):
 * ``health_drive_mismatch``: readings outside the gate for ``persist_ticks`` ticks in a row are the truth (a stall,
   lost steps, a reset chip, lost commands): accepted, and the prediction re-synchronized to them;
 * ``health_tick_late``: the time since the previous tick exceeds 1.5 periods (an overrun, a skipped tick);
-* ``health_restart``: the tick after a reset that found a warm-start record (:class:`RetainedState`).
+* ``health_restart``: the tick after a reset that found a warm-start record (:class:`RetainedState`);
+* ``health_imu_temperature``: the die temperature (TEMP_OUT) more than 1 C from the calibration's
+  (:class:`TemperatureMonitor`, which also compensates the gyro bias with a thermal calibration's coefficient).
 
 :class:`RetainedState` is what survives an MCPU restart (assumption: the MCU's retained RAM or the MCPU's flash,
 written every tick): the gyro calibration, the attitude estimate and the pan encoder reading, so a
@@ -47,7 +49,8 @@ IMU_FLAGS = ("health_imu_gap", "health_imu_stuck", "health_gyro_saturated", "hea
 ENCODER_FLAGS = ("health_encoder_rejected", "health_encoder_missing", "health_encoder_stuck",
                  "health_drive_mismatch")
 HOST_FLAGS = ("health_tick_late", "health_restart")
-SIGNALS = IMU_FLAGS + ENCODER_FLAGS + HOST_FLAGS + ("health_imu_filled_samples",)
+TEMPERATURE_FLAGS = ("health_imu_temperature",)
+SIGNALS = IMU_FLAGS + ENCODER_FLAGS + HOST_FLAGS + TEMPERATURE_FLAGS + ("health_imu_filled_samples",)
 
 
 @dataclass(frozen=True)
@@ -140,7 +143,7 @@ class ImuGuard:
         out = self._fill(out)
         if out.shape[0]:
             self._last_good = out[-1].copy()
-        return ImuChunk(out[:, 0], out[:, 1:4], out[:, 4:7])
+        return ImuChunk(out[:, 0], out[:, 1:4], out[:, 4:7], imu.temperature_c)
 
     def _fill(self, rows: np.ndarray) -> np.ndarray:
         """Bridge gaps (> 1.5 sample periods, <= max_fill_s) by linear interpolation on the sample grid."""
@@ -242,6 +245,54 @@ def _diff(a: float, b: float, wrap: bool) -> float:
     return _wrap_pi(a - b) if wrap else a - b
 
 
+class TemperatureMonitor:
+    """The die temperature (TEMP_OUT, :attr:`ImuChunk.temperature_c`) against the one at the gyro's calibration.
+
+    ``health_imu_temperature`` while | T - T_ref | > ``alarm_c`` (assumption: 1 C; the MPU-6050's ZRO moves by up
+    to 0.16 deg/s per C, PS-MPU-6000A sec. 6.1: +-20 deg/s over -40 ... 85 C, so 1 C may already move the bias by
+    more than the 0.01-0.02 deg/s the calibration resolves). T_ref is the first reading after power-on (the
+    calibration's). :meth:`correct` removes ``tempco * (T - T_ref)`` from the gyro samples: the compensation a
+    thermal calibration (:func:`fit_gyro_tempco`) makes possible; with tempco 0 (the datasheet gives no typical
+    coefficient, only the range) it only flags."""
+
+    def __init__(self, tempco_sensor_rad_s_per_c=(0.0, 0.0, 0.0), alarm_c: float = 1.0) -> None:
+        c = np.asarray(tempco_sensor_rad_s_per_c, dtype=float)
+        if c.shape != (3,) or not np.isfinite(c).all():
+            raise bad("TemperatureMonitor", "tempco_sensor_rad_s_per_c", tempco_sensor_rad_s_per_c,
+                      "3 finite numbers [rad/s per C] (sensor axes X_s, Y_s, Z_s)")
+        positive("TemperatureMonitor", "alarm_c", alarm_c)
+        self.tempco, self.alarm_c = c, float(alarm_c)
+        self.t_ref_c: float | None = None
+        self.flag = False
+
+    def correct(self, imu: ImuChunk) -> ImuChunk:
+        """The chunk with the temperature's bias change removed (unchanged without a reading)."""
+        t_c = float(imu.temperature_c)
+        if not math.isfinite(t_c):
+            return imu                      # no reading this tick: the flag keeps its last value
+        if self.t_ref_c is None:
+            self.t_ref_c = t_c
+        d_t = t_c - self.t_ref_c
+        self.flag = abs(d_t) > self.alarm_c
+        if not len(imu) or not self.tempco.any():
+            return imu
+        return ImuChunk(imu.t_s, np.asarray(imu.gyro_rad_s) - d_t * self.tempco, imu.accel_m_s2, t_c)
+
+
+def fit_gyro_tempco(temperature_c, gyro_rad_s) -> np.ndarray:
+    """Thermal calibration (the gyro at rest while its temperature changes: a climate chamber at the factory, or the
+    housing warming up; PX4's thermal calibration does the same): the least-squares slope of each gyro axis on
+    TEMP_OUT [rad/s per C], from per-reading means ``gyro_rad_s`` (N, 3) at ``temperature_c`` (N,)."""
+    t = np.asarray(temperature_c, dtype=float)
+    g = np.asarray(gyro_rad_s, dtype=float)
+    ok = np.isfinite(t) & np.isfinite(g).all(axis=1)
+    if ok.sum() < 3 or np.ptp(t[ok]) <= 0.0:
+        raise bad("fit_gyro_tempco", "temperature_c", f"{ok.sum()} readings spanning "
+                  f"{np.ptp(t[ok]) if ok.any() else 0.0:g} C", "at least 3 finite readings at different temperatures")
+    A = np.column_stack((t[ok] - t[ok].mean(), np.ones(int(ok.sum()))))
+    return np.linalg.lstsq(A, g[ok], rcond=None)[0][0]
+
+
 class TickMonitor:
     """``health_tick_late`` when the time since the previous tick exceeds 1.5 periods."""
 
@@ -275,6 +326,8 @@ class RetainedState:
     #: the stack's own model of what it commands (predictive: its chip models and the targets in flight), so
     #: that the drives' motion during the downtime (they keep the last target) is predicted, not re-learned
     stack_state: dict | None = None
+    #: the die temperature the gyro bias was calibrated at (:class:`TemperatureMonitor`)
+    temperature_ref_c: float | None = None
 
     @property
     def valid(self) -> bool:

@@ -31,11 +31,14 @@ class ImuChunk:
 
     t_s: (N,) sample timestamps [s]; gyro_rad_s: (N, 3) angular rate in the sensor frame [rad/s];
     accel_m_s2: (N, 3) specific force in the sensor frame [m/s^2]. Columns are (X_s, Y_s, Z_s).
+    temperature_c: the die temperature the MCPU read at the tick [deg C] (MPU-6050 TEMP_OUT, registers 65-66;
+    NaN: not read, the default).
     """
 
     t_s: np.ndarray
     gyro_rad_s: np.ndarray
     accel_m_s2: np.ndarray
+    temperature_c: float = float("nan")
 
     def __post_init__(self) -> None:
         n = np.shape(self.t_s)[0] if np.ndim(self.t_s) == 1 else -1

@@ -158,6 +158,8 @@ class FeedforwardStack(ThesisStack):
         self._imu_guard = health.ImuGuard()
         self._enc_guard = health.EncoderGuard()
         self._ticks = health.TickMonitor(self.period_s)
+        self._temp = health.TemperatureMonitor()          # flags only: no thermal coefficient (docs/faults.md)
+        self._temp.t_ref_c = self.retained.temperature_ref_c
         self._u_prev = self._u_prev2 = (0.0, 0.0)
 
     def step(self, imu: ImuChunk, encoders: EncoderReading, t_s: float) -> Command:
@@ -165,7 +167,8 @@ class FeedforwardStack(ThesisStack):
         dt = self.period_s
         if self._ticks.update(t_s) and self._ticks.t_prev is not None:
             dt = self.period_s * 2          # a skipped tick: the axes moved for two periods
-        imu = self._imu_guard.filter(imu)
+        imu = self._imu_guard.filter(self._temp.correct(imu))
+        self.retained.temperature_ref_c = self._temp.t_ref_c
         pred, extra = {"pan": math.nan, "tilt": math.nan}, {}
         for i, a in enumerate(("pan", "tilt")):
             last = self._enc_guard.accepted[a]
@@ -192,6 +195,7 @@ class FeedforwardStack(ThesisStack):
         d = cmd.diagnostics
         d.update({k: float(v) for k, v in {**self._imu_guard.flags, **self._enc_guard.flags}.items()})
         d["health_tick_late"], d["health_restart"] = float(self._ticks.late), float(self._restart_flag)
+        d["health_imu_temperature"] = float(self._temp.flag)
         d["health_imu_filled_samples"] = float(self._imu_guard.filled)
         self._restart_flag = False
         self._u_prev2, self._u_prev = self._u_prev, (cmd.pan_rate_rad_s, cmd.tilt_rate_rad_s)

@@ -81,6 +81,11 @@ class PredictiveSettings:
         lost steps; the thesis stack 3.08 deg, 68 lost).
         pan_goal: the pan goal near the pan axis, the keyhole and the pan trajectory (controllers/pointing/pan_goal.py
         PanGoalSettings: its fields, their sources and the measurements that chose them).
+        gyro_tempco_sensor_rad_s_per_c: the unit's gyro bias temperature coefficient (X_s, Y_s, Z_s) [rad/s per C]
+        from a thermal calibration (controllers/core/health.py fit_gyro_tempco: the unit at rest while its
+        temperature changes); the gyro samples are corrected by it times the die temperature's change since
+        power-on (TEMP_OUT). Default 0: the datasheet gives no typical coefficient (only +-20 deg/s over
+        -40 ... 85 C, PS-MPU-6000A sec. 6.1), so an uncalibrated unit is not compensated (docs/faults.md).
     """
 
     mcu_period_s: float = 0.01
@@ -91,9 +96,16 @@ class PredictiveSettings:
     offset_tau_s: float = 1.0
     tilt_margin_rad: float = 0.5 * DEG
     pan_goal: PanGoalSettings = field(default_factory=PanGoalSettings)
+    gyro_tempco_sensor_rad_s_per_c: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         c = "PredictiveSettings"
+        tc = self.gyro_tempco_sensor_rad_s_per_c
+        if not (isinstance(tc, tuple) and len(tc) == 3 and all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and abs(v) <= 0.01
+                for v in tc)):
+            raise bad(c, "gyro_tempco_sensor_rad_s_per_c", tc, "3 numbers in [-0.01, 0.01] rad/s per C "
+                      "(0.57 deg/s per C, beyond the datasheet's +-20 deg/s over 125 C)")
         for name in ("mcu_period_s", "history_s", "offset_tau_s"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -275,6 +287,8 @@ class PredictiveStack:
         self._measured = {"pan": True, "tilt": True}
         if self._warm:                          # bridge the FIFO's samples of the downtime to the retained one
             self._imu_guard.resume(self.retained.imu_last_sample)
+        self._temp = health.TemperatureMonitor(self.config.predictive.gyro_tempco_sensor_rad_s_per_c)
+        self._temp.t_ref_c = self.retained.temperature_ref_c
 
     def _health_inputs(self, imu: ImuChunk, encoders: EncoderReading, t_s: float) -> tuple[ImuChunk, EncoderReading]:
         """The chunk cleaned, the encoders gated against the chip models (after _advance_models); a warm start
@@ -335,7 +349,7 @@ class PredictiveStack:
         """Slews inside the gyro's range; the retained state stored; the health flags published; while the chunk
         held no sample (after the calibration) the last command and signals again instead of a stop."""
         flags = {**self._imu_guard.flags, **self._enc_guard.flags, "health_tick_late": self._ticks.late,
-                 "health_restart": getattr(self, "_restart_flag", False)}
+                 "health_restart": getattr(self, "_restart_flag", False), "health_imu_temperature": self._temp.flag}
         self._restart_flag = False
         if self._last is not None and not calibrating and math.isnan(cmd.diagnostics.get("pan_ref_rad", 0.0)):
             cmd = Command(self._last.pan_rate_rad_s, self._last.tilt_rate_rad_s,
@@ -403,6 +417,8 @@ class PredictiveStack:
         return m.x
 
     def step(self, imu: ImuChunk, encoders: EncoderReading, t_s: float) -> Command:
+        imu = self._temp.correct(imu)            # the gyro bias' temperature change (TEMP_OUT), if calibrated
+        self.retained.temperature_ref_c = self._temp.t_ref_c
         if self._calib is not None and not self._calib.done:
             return self._calibration_step(imu, encoders, t_s)
         self._advance_models(t_s)

@@ -259,10 +259,11 @@ class ImuBiasStep(Fault):
 class ImuTemperatureRamp(Fault):
     """The die temperature rises at ``rate_c_per_s`` for the first half of the window and falls back in the
     second; the twin's unit's drawn bias tempcos (gyro sigma 0.02 deg/s/C, accel 0.1 mg/C, twin/sensors/
-    imu_params.py) turn it into offsets. Assumption: 2 C/s (sun on the housing after a cloud), 4 s: +4 C peak."""
+    imu_params.py) turn it into offsets, and TEMP_OUT (registers 65-66), which the MCPU reads every tick, shows it.
+    Assumption: 2 C/s (sun on the housing after a cloud), 4 s: +4 C peak."""
 
     LAYER = "imu"
-    DETECTED_BY = ()
+    DETECTED_BY = ("health_imu_temperature",)
     duration_s: float = 4.0
     rate_c_per_s: float = 2.0
 

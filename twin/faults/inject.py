@@ -16,6 +16,7 @@ Base faults (slam, fast turn) are not here: :func:`with_base_faults` composes th
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Iterable, Sequence
 
@@ -28,6 +29,7 @@ from twin.faults.catalogue import (BaseFastTurn, BaseSlam, DriveObstruction, Dri
                                    ImuAccelShock, ImuBiasStep, ImuChunkDrop, ImuFifoOverflow, ImuGyroShock,
                                    ImuStuck, ImuTemperatureRamp, McpuRestart, TickOverrun, TIME_TOL_S,
                                    fault_from_table)
+from twin.sensors.imu import TEMP_LSB_PER_C, TEMP_OFFSET_C   # TEMP_OUT's scale (RM-MPU-6000A 4.18)
 from twin.sensors.imu_fifo import Mpu6050Fifo
 
 _COUNTS_MAX, _COUNTS_MIN = 32767, -32768
@@ -54,6 +56,13 @@ def with_base_faults(base, faults: Sequence[Fault]):
 def _registers(x: np.ndarray, lsb: float) -> np.ndarray:
     """Back to what the 16-bit registers can hold: rounded to the LSB, saturated (RM-MPU-6000A 59-72)."""
     return np.clip(np.rint(x / lsb), _COUNTS_MIN, _COUNTS_MAX) * lsb
+
+
+def _ramp_offset_c(f: ImuTemperatureRamp, t_s):
+    """The die temperature's offset of a temperature ramp at t_s (in its window): a triangle, back to 0."""
+    half, tau = 0.5 * f.duration_s, np.asarray(t_s, dtype=float) - f.start_s
+    d_t = f.rate_c_per_s * np.where(tau < half, tau, f.duration_s - tau)
+    return float(d_t) if d_t.ndim == 0 else d_t
 
 
 def _wrap_pi(x: float) -> float:
@@ -90,7 +99,21 @@ class FaultInjector:
 
     # ------------------------------------------------------------------------------------------- IMU
     def imu(self, chunk: ImuChunk, t_s: float) -> ImuChunk:
-        """What the MCPU reads at the tick at t_s instead of ``chunk`` (the MPU-6050's output since the last)."""
+        """What the MCPU reads at the tick at t_s instead of ``chunk`` (the MPU-6050's output since the last), and
+        the TEMP_OUT it reads then (NaN in a tick that does not run; a temperature ramp's offset added)."""
+        out = self._imu(chunk, t_s)
+        temp = math.nan if self._down(t_s) else self._temp_out(chunk.temperature_c, t_s)
+        if temp == out.temperature_c or (math.isnan(temp) and math.isnan(out.temperature_c)):
+            return out
+        return dataclasses.replace(out, temperature_c=temp)
+
+    def _temp_out(self, temp_c: float, t_s: float) -> float:
+        d_t = sum(_ramp_offset_c(f, t_s) for f in self._of(ImuTemperatureRamp) if f.active(t_s))
+        if d_t == 0.0 or not math.isfinite(temp_c):
+            return temp_c
+        return round((temp_c + d_t - TEMP_OFFSET_C) * TEMP_LSB_PER_C) / TEMP_LSB_PER_C + TEMP_OFFSET_C
+
+    def _imu(self, chunk: ImuChunk, t_s: float) -> ImuChunk:
         chunk = self._sample_faults(chunk)
         rebooting = [f for f in self._of(McpuRestart) if f.active(t_s)]
         if rebooting and all(f.fifo == "reset" for f in rebooting):   # the FIFO reset at boot: samples lost
@@ -162,9 +185,7 @@ class FaultInjector:
                 g[m] += np.asarray(f.gyro_bias_rad_s)
                 touched = True
             elif isinstance(f, ImuTemperatureRamp):
-                half = 0.5 * f.duration_s
-                tau = t[m] - f.start_s
-                d_t = f.rate_c_per_s * np.where(tau < half, tau, f.duration_s - tau)   # triangle, back to 0
+                d_t = _ramp_offset_c(f, t[m])
                 g[m] += d_t[:, None] * self._gyro_tc
                 a[m] += d_t[:, None] * self._accel_tc
                 touched = True

@@ -102,7 +102,7 @@ class ImuPart:
         t, g, a = self.sensor.process(self.raw_t, self.raw[:, 0:3], self.raw[:, 3:6])
         if self.keep and len(t):
             self.chunks.append((t, g, a))
-        return ImuChunk(t, g, a)
+        return ImuChunk(t, g, a, self.sensor.temp_out_c)   # TEMP_OUT read once per tick (not in the FIFO)
 
     def publish(self, T, i: int) -> None:
         pass                                  # the 500 Hz stream is recorded whole (stream()), not per tick

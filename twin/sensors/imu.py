@@ -32,6 +32,11 @@ from twin.sensors.imu_params import (  # noqa: F401
     Mpu6050Params, Mpu6050Unit, _HEADROOM, _INPUT_LIMIT, _fail)
 
 
+#: TEMP_OUT's scale and offset (RM-MPU-6000A sec. 4.18, registers 65-66)
+TEMP_LSB_PER_C = 340.0
+TEMP_OFFSET_C = 36.53
+
+
 class ImuBatch(NamedTuple):
     """Output samples completed in one process() call, plus the error parts (ground truth for plots)."""
 
@@ -265,6 +270,13 @@ class Mpu6050:
     def accel_bias_m_s2(self) -> np.ndarray:
         """Current total accelerometer offset at the latest internal sample."""
         return self._bias_now(1)
+
+    @property
+    def temp_out_c(self) -> float:
+        """The die temperature as the MCPU reads it: TEMP_OUT (registers 65-66, int16) = (T - 36.53) * 340
+        (RM-MPU-6000A sec. 4.18: Temperature in C = TEMP_OUT / 340 + 36.53), rounded and saturated."""
+        counts = min(max(round((self.temperature_c - TEMP_OFFSET_C) * TEMP_LSB_PER_C), COUNTS_MIN), COUNTS_MAX)
+        return counts / TEMP_LSB_PER_C + TEMP_OFFSET_C
 
     @property
     def temperature_c(self) -> float:
