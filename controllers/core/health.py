@@ -50,7 +50,9 @@ ENCODER_FLAGS = ("health_encoder_rejected", "health_encoder_missing", "health_en
                  "health_drive_mismatch")
 HOST_FLAGS = ("health_tick_late", "health_restart")
 TEMPERATURE_FLAGS = ("health_imu_temperature",)
-SIGNALS = IMU_FLAGS + ENCODER_FLAGS + HOST_FLAGS + TEMPERATURE_FLAGS + ("health_imu_filled_samples",)
+RESIDUAL_FLAGS = ("health_drive_residual",)
+SIGNALS = (IMU_FLAGS + ENCODER_FLAGS + HOST_FLAGS + TEMPERATURE_FLAGS + RESIDUAL_FLAGS
+           + ("health_imu_filled_samples",))
 
 
 @dataclass(frozen=True)
@@ -291,6 +293,41 @@ def fit_gyro_tempco(temperature_c, gyro_rad_s) -> np.ndarray:
                   f"{np.ptp(t[ok]) if ok.any() else 0.0:g} C", "at least 3 finite readings at different temperatures")
     A = np.column_stack((t[ok] - t[ok].mean(), np.ones(int(ok.sum()))))
     return np.linalg.lstsq(A, g[ok], rcond=None)[0][0]
+
+
+class ResidualMonitor:
+    """``health_drive_residual``: an axis' encoder reading departs from the stack's prediction of it by more than
+    ``n_sigma`` times the residual's own running RMS (an exponential mean of r^2 over ``tau_s``, floored at the
+    14-bit encoder's quantization noise, 2 pi / 2^14 / sqrt(12)): the axis did not do what was commanded, by less
+    than the 3 deg gate (a chip that lost its ramp, commands that never arrived). Assumptions: 6 sigma, 5 s (the
+    largest fault-free residual of predictive, 30 s, seed 0, is 2.5-3.2 RMS on the boats, 2.4 on shakespear,
+    5.6 on the robot arm's sudden stops; docs/faults.md). A flagged residual does not update the RMS (a fault does
+    not teach the monitor that faults are normal); nothing is flagged in the first ``warmup_s`` (assumption: 2 s,
+    40 ticks). Flag only."""
+
+    FLOOR_RAD = 2.0 * math.pi / 2 ** 14 / math.sqrt(12.0)
+
+    def __init__(self, period_s: float, n_sigma: float = 6.0, tau_s: float = 5.0, warmup_s: float = 2.0) -> None:
+        positive("ResidualMonitor", "period_s", period_s)
+        positive("ResidualMonitor", "n_sigma", n_sigma)
+        positive("ResidualMonitor", "tau_s", tau_s)
+        self.k, self.n_sigma = min(1.0, period_s / tau_s), float(n_sigma)
+        self.ms = {a: self.FLOOR_RAD ** 2 for a in EncoderGuard.AXES}
+        self.warmup, self.n = int(math.ceil(warmup_s / period_s)), 0
+        self.flag = False
+
+    def update(self, residual_rad: dict[str, float]) -> bool:
+        """One tick's residuals [rad] per axis; flags only after a warm-up of warmup_s (the RMS learned first)."""
+        self.flag = False
+        self.n += 1
+        for a, r in residual_rad.items():
+            if not math.isfinite(r):
+                continue
+            if self.n > self.warmup and r * r > self.n_sigma ** 2 * max(self.ms[a], self.FLOOR_RAD ** 2):
+                self.flag = True
+            else:
+                self.ms[a] += max(self.k, 1.0 / self.n) * (r * r - self.ms[a])   # a plain mean at first
+        return self.flag
 
 
 class TickMonitor:

@@ -159,6 +159,7 @@ class FeedforwardStack(ThesisStack):
         self._enc_guard = health.EncoderGuard()
         self._ticks = health.TickMonitor(self.period_s)
         self._temp = health.TemperatureMonitor()          # flags only: no thermal coefficient (docs/faults.md)
+        self._resid = health.ResidualMonitor(self.period_s)
         self._temp.t_ref_c = self.retained.temperature_ref_c
         self._u_prev = self._u_prev2 = (0.0, 0.0)
 
@@ -175,6 +176,10 @@ class FeedforwardStack(ThesisStack):
             if last is not None:            # the last accepted reading moved at the commanded rate
                 pred[a] = last + self._u_prev[i] * dt
                 extra[a] = abs(self._u_prev[i] - self._u_prev2[i]) * dt
+        resid = {a: health._diff(float(getattr(encoders, f"{a}_rad")), pred[a], a == "pan") for a in pred
+                 if math.isfinite(pred[a])}
+        if not self.estimator.calibrating:
+            self._resid.update(resid)             # the reading against the commanded motion (flag only)
         encoders, _ = self._enc_guard.filter(encoders, pred, wrap={"pan": True}, gate_extra_rad=extra)
         if self._warm and math.isfinite(encoders.pan_rad):
             est, r = self.estimator, self.retained
@@ -196,6 +201,7 @@ class FeedforwardStack(ThesisStack):
         d.update({k: float(v) for k, v in {**self._imu_guard.flags, **self._enc_guard.flags}.items()})
         d["health_tick_late"], d["health_restart"] = float(self._ticks.late), float(self._restart_flag)
         d["health_imu_temperature"] = float(self._temp.flag)
+        d["health_drive_residual"] = float(self._resid.flag)
         d["health_imu_filled_samples"] = float(self._imu_guard.filled)
         self._restart_flag = False
         self._u_prev2, self._u_prev = self._u_prev, (cmd.pan_rate_rad_s, cmd.tilt_rate_rad_s)

@@ -209,7 +209,7 @@ class PredictiveStack:
     signals = ("est_roll_rad", "est_pitch_rad", "est_yaw_rad", "pan_ref_rad", "tilt_ref_rad", "calibrating",
                "chassis_rate_x_rad_s", "chassis_rate_y_rad_s", "chassis_rate_z_rad_s", "tilt_ref_clamped",
                "pan_offset_rad", "tilt_offset_rad", "in_keyhole", "calibration_segment",
-               "calibration_residual_mg") + health.SIGNALS
+               "calibration_residual_mg", "pan_residual_rad", "tilt_residual_rad") + health.SIGNALS
 
     def __init__(self, config: PredictiveStackConfig):
         self.config = config
@@ -288,6 +288,7 @@ class PredictiveStack:
         if self._warm:                          # bridge the FIFO's samples of the downtime to the retained one
             self._imu_guard.resume(self.retained.imu_last_sample)
         self._temp = health.TemperatureMonitor(self.config.predictive.gyro_tempco_sensor_rad_s_per_c)
+        self._resid = health.ResidualMonitor(self.config.period_s)
         self._temp.t_ref_c = self.retained.temperature_ref_c
 
     def _health_inputs(self, imu: ImuChunk, encoders: EncoderReading, t_s: float) -> tuple[ImuChunk, EncoderReading]:
@@ -349,7 +350,8 @@ class PredictiveStack:
         """Slews inside the gyro's range; the retained state stored; the health flags published; while the chunk
         held no sample (after the calibration) the last command and signals again instead of a stop."""
         flags = {**self._imu_guard.flags, **self._enc_guard.flags, "health_tick_late": self._ticks.late,
-                 "health_restart": getattr(self, "_restart_flag", False), "health_imu_temperature": self._temp.flag}
+                 "health_restart": getattr(self, "_restart_flag", False), "health_imu_temperature": self._temp.flag,
+                 "health_drive_residual": self._resid.flag}
         self._restart_flag = False
         if self._last is not None and not calibrating and math.isnan(cmd.diagnostics.get("pan_ref_rad", 0.0)):
             cmd = Command(self._last.pan_rate_rad_s, self._last.tilt_rate_rad_s,
@@ -445,6 +447,10 @@ class PredictiveStack:
         if self.q0 is None:
             self.q0 = dict(meas)
         k = min(1.0, c.period_s / p.offset_tau_s)
+        resid = {a: (meas[a] - (self.models[a].x + self.q0[a]) - self.offset[a]) if self._measured[a] else 0.0
+                 for a in ("pan", "tilt")}
+        if not calibrating:
+            self._resid.update(resid)
         for a in ("pan", "tilt"):                       # encoder - model: belt deflection, slip (slow, low-passed)
             if self._enc_guard.flags["health_drive_mismatch"] and self._measured[a]:
                 self._resync(a, meas[a])
@@ -457,7 +463,8 @@ class PredictiveStack:
                 "chassis_rate_x_rad_s": math.nan, "chassis_rate_y_rad_s": math.nan,
                 "chassis_rate_z_rad_s": math.nan, "tilt_ref_clamped": 0.0, "pan_offset_rad": self.offset["pan"],
                 "tilt_offset_rad": self.offset["tilt"], "est_roll_rad": roll, "est_pitch_rad": pitch,
-                "est_yaw_rad": yaw, "in_keyhole": float(self.in_keyhole)}
+                "est_yaw_rad": yaw, "in_keyhole": float(self.in_keyhole), "pan_residual_rad": resid["pan"],
+                "tilt_residual_rad": resid["tilt"]}
         g = np.asarray(imu.gyro_rad_s, dtype=float)
         ok = np.all(np.isfinite(g), axis=1) if len(imu) else np.zeros(0, bool)
         if calibrating or not ok.any():

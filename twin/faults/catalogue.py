@@ -362,7 +362,7 @@ class DriveObstruction(Fault):
     twin/plant/params.py), so the axis stalls and the rotor slips (lost steps are this fault's effect)."""
 
     LAYER = "drive"
-    DETECTED_BY = ("health_drive_mismatch",)
+    DETECTED_BY = ("health_drive_mismatch", "health_drive_residual")
     duration_s: float = 0.5
     axis: str = "tilt"
     torque_nm: float = 2.0
@@ -379,7 +379,7 @@ class DriveReset(Fault):
     to 0; the rotor stops where it is) and the chip ignores the commands of the window (assumption: 0.1 s)."""
 
     LAYER = "drive"
-    DETECTED_BY = ("health_drive_mismatch",)
+    DETECTED_BY = ("health_drive_mismatch", "health_drive_residual")
     duration_s: float = 0.1
     axis: str = "pan"
 
@@ -394,7 +394,7 @@ class I2cCommandLost(Fault):
     target (assumption: 0.2 s, four commands)."""
 
     LAYER = "i2c"
-    DETECTED_BY = ("health_drive_mismatch",)
+    DETECTED_BY = ("health_drive_mismatch", "health_drive_residual")
     duration_s: float = 0.2
 
 
