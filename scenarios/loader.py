@@ -143,12 +143,14 @@ class Scenario:
 #: ``[[faults]]`` tables -> fault objects: set by twin/faults/catalogue.py on import (scenarios never import the
 #: twin, pyproject's import contracts); without it the tables are only checked for their shape here.
 _fault_parser = None
+_fault_dumper = None
 
 
-def set_fault_parser(fn) -> None:
-    """``fn(table, where) -> fault``; raises a ParameterError that names ``where`` and the key."""
-    global _fault_parser
-    _fault_parser = fn
+def set_fault_parser(fn, dumper=None) -> None:
+    """``fn(table, where) -> fault``; raises a ParameterError that names ``where`` and the key. ``dumper(fault) ->
+    table``: the inverse, in the file's units (:func:`dump` writes it)."""
+    global _fault_parser, _fault_dumper
+    _fault_parser, _fault_dumper = fn, dumper
 
 
 def _parse_faults(where: str, faults: Any) -> tuple:
@@ -344,11 +346,9 @@ def dump(s: Scenario, provenance: dict[str, Any] | None = None) -> dict[str, Any
     if s.calibration_still_s is not None:
         out["calibration"] = {"still_s": float(s.calibration_still_s)}
     if s.faults:
-        # the [[faults]] tables as given (parsed faults hold SI fields, not the file's user units: they are only
-        # described in [provenance], and the file says so)
-        tables = [f for f in s.faults if isinstance(f, dict)]
-        if len(tables) == len(s.faults):
-            out["faults"] = tables
+        # the [[faults]] tables in the file's units (*_deg, *_dps, *_g: the catalogue's dumper, exact round trip)
+        if _fault_dumper is not None or all(isinstance(f, dict) for f in s.faults):
+            out["faults"] = [dict(f) if isinstance(f, dict) else _fault_dumper(f) for f in s.faults]
         else:
             provenance = {**(provenance or {}), "faults_not_reproduced": [f.describe() for f in s.faults]}
     if provenance:

@@ -324,12 +324,34 @@ def _settle_text(s: Scenario) -> str:
     return f"the base's start-up, [base] {' + '.join(keys)}, plus " if keys else ""
 
 
+def _set_faults(faults: tuple, replace_with: Any, append: Any) -> tuple:
+    """``--set faults=[{kind = "encoder_spike", start_s = 12}, ...]`` replaces the scenario's ``[[faults]]``;
+    ``--set 'faults+={kind = "imu_stuck", start_s = 5}'`` (one table or a list of them) adds to them. The tables
+    are those of ``[[faults]]`` (user units, twin/faults/catalogue.py); errors name the key and the kinds."""
+    from twin.faults.catalogue import fault_kinds
+    out = tuple(faults)
+    for key, v in (("faults", replace_with), ("faults+", append)):
+        if v is None:
+            continue
+        if isinstance(v, dict):
+            v = [v]
+        if not isinstance(v, list) or not all(isinstance(t, dict) for t in v):
+            raise OverrideError(f"--set {key} = {v!r} is not allowed; expected a TOML inline table or a list of "
+                                f"them, e.g. {key}=[{{kind = \"encoder_spike\", start_s = 12}}]; kinds: "
+                                f"{', '.join(fault_kinds())}")
+        new = as_faults(v, f"--set {key}")
+        out = new if key == "faults" else out + new
+    return out
+
+
 def resolve_scenario(scenario: Scenario | str | Path, *, duration_s: float | None = None, seed: int | None = None,
                      overrides: dict[str, Any] | None = None) -> Scenario:
     """The scenario (a built-in name, a .toml path or a Scenario) with the run's duration, seed and overrides."""
     s = scenario if isinstance(scenario, Scenario) else load(scenario)
+    overrides = dict(overrides or {})
+    faults = _set_faults(s.faults, overrides.pop("faults", None), overrides.pop("faults+", None))
     s = replace(s, duration_s=duration_s if duration_s is not None else s.duration_s,
-                seed=seed if seed is not None else s.seed, overrides={**s.overrides, **(overrides or {})})
+                seed=seed if seed is not None else s.seed, overrides={**s.overrides, **overrides}, faults=faults)
     if not (math.isfinite(s.duration_s) and s.duration_s > 0):
         raise OverrideError(f"duration_s = {s.duration_s!r} is not allowed; expected a finite number > 0")
     return s
@@ -546,6 +568,7 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
                              "overrides": s.overrides or None, "base": s.base,
                              "python_controller": None if controller is None or isinstance(controller, str)
                              else f"{type(controller).__module__}.{type(controller).__qualname__}"}
+    s = replace(s, faults=tuple(ts.faults))     # the resolved scenario holds every fault, on its own clock
     result = RunResult(s, name, metrics, rec.ticks, rec.fine, rec.imu, rec.diagnostics, meta, rec.camera_frames,
                        eis=rec.eis, baseline_fine=baseline_fine)
     if video:

@@ -176,6 +176,29 @@ def fault_from_table(table: dict[str, Any], where: str = "[[faults]]") -> Fault:
         raise ParameterError(f"{where} ({kind}): {msg}") from None
 
 
+def _exact_user(si: float, k: float) -> float:
+    """The shortest decimal x with x * k == si exactly (what :func:`fault_from_table` reads back), else si / k."""
+    for digits in range(17):
+        c = round(si / k, digits)
+        if c * k == si:
+            return c + 0.0           # no -0.0
+    return si / k
+
+
+def fault_to_table(fault: Fault) -> dict[str, Any]:
+    """A Fault as its ``[[faults]]`` table in the user's units (the inverse of :func:`fault_from_table`: reading
+    the table back gives an equal Fault), every parameter explicit."""
+    out: dict[str, Any] = {"kind": fault.KIND}
+    for f in dataclasses.fields(fault):
+        user, k = _toml_name(f.name)
+        v = getattr(fault, f.name)
+        if isinstance(v, tuple):
+            out[user] = [_exact_user(float(x), k) if k != 1.0 else x for x in v]
+        else:
+            out[user] = _exact_user(float(v), k) if k != 1.0 else v
+    return out
+
+
 def _scaled(where: str, kind: str, key: str, v: Any, k: float) -> Any:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise ParameterError(f"{where} ({kind}): {key} = {v!r} is not allowed; expected a number")
@@ -496,7 +519,7 @@ class BaseFastTurn(Fault):
 
 def _register_with_the_loader() -> None:
     from scenarios.loader import set_fault_parser
-    set_fault_parser(fault_from_table)
+    set_fault_parser(fault_from_table, fault_to_table)
 
 
 _register_with_the_loader()
