@@ -95,3 +95,44 @@ def test_exact_deg_gives_back_the_radians_bit_for_bit():
         rad = d * DEG                                     # what the loader computes from a file's degrees
         assert exact_deg(rad) * DEG == rad
     assert exact_deg(-60.0 * DEG) == -60.0 and math.copysign(1.0, exact_deg(-0.0)) == 1.0
+
+
+@pytest.fixture(scope="module")
+def faulted_runs(tmp_path_factory):
+    """A run with faults from --set (replace and append), and its resolved scenario run again."""
+    d = tmp_path_factory.mktemp("prov-faults")
+    src = d / "mine.toml"
+    src.write_text(USER_TOML)
+    first, second = d / "first", d / "second"
+    assert cli.main(["run", str(src), "--out", str(first), "--no-rrd", "--quiet", "--controller", "thesis-ff",
+                     "--set", 'faults=[{kind = "encoder_spike", start_s = 1.5, magnitude_deg = -11.25}]',
+                     "--set", 'faults+={kind = "imu_gyro_shock", start_s = 2.0, rate_dps = [400, 0, -300]}']) == 0
+    assert cli.main(["run", str(first / "scenario.resolved.toml"), "--out", str(second), "--no-rrd", "--quiet"]) == 0
+    return first, second
+
+
+def test_a_faulted_runs_resolved_scenario_holds_its_faults_in_user_units_and_reproduces_it(faulted_runs):
+    first, second = faulted_runs
+    doc = tomllib.loads((first / "scenario.resolved.toml").read_text())
+    assert [f["kind"] for f in doc["faults"]] == ["encoder_spike", "imu_gyro_shock"]
+    spike, shock = doc["faults"]
+    assert spike["start_s"] == 1.5 and spike["magnitude_deg"] == -11.25 and spike["axis"] == "tilt"
+    assert shock["rate_dps"] == [400.0, 0.0, -300.0] and shock["duration_s"] == 0.02   # the defaults explicit
+    a, _ = _metrics(first)
+    b, _ = _metrics(second)
+    assert a["los_error_deg"] is not None and a == b
+
+
+def test_set_faults_errors_name_the_key_and_the_kinds(tmp_path):
+    from twin.run import resolve_scenario
+    from controllers.core.validation import ParameterError
+    with pytest.raises(ParameterError, match=r"--set faults #0: kind = 'nope' is not allowed; expected one of "
+                                             r"imu_fifo_overflow, .*base_fast_turn"):
+        resolve_scenario("boat", overrides={"faults": [{"kind": "nope"}]})
+    with pytest.raises(ParameterError, match=r"--set faults\+ = 3 is not allowed; .*kinds: imu_fifo_overflow"):
+        resolve_scenario("boat", overrides={"faults+": 3})
+    with pytest.raises(ParameterError, match=r"--set faults #0 \(encoder_spike\): magnitude_deg = 400 is not "
+                                             r"allowed; expected a number in \[-180, 180\]"):
+        resolve_scenario("boat", overrides={"faults": {"kind": "encoder_spike", "magnitude_deg": 400}})
+    s = resolve_scenario("boat", overrides={"faults+": {"kind": "imu_stuck", "start_s": 5.0}})
+    assert [f.kind for f in s.faults] == ["imu_stuck"] and "faults+" not in s.overrides
