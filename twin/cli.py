@@ -553,9 +553,16 @@ def cmd_faults(a: argparse.Namespace) -> int:
     if unknown:
         raise UserError(f"--kinds: unknown fault kind {unknown[0]!r}; available: {', '.join(fault_kinds())}")
     say = (lambda k: None) if a.quiet else (lambda k: print(f"  {k} ...", file=sys.stderr, flush=True))
+    overrides = {}
+    if a.thermal_calibration:                 # the unit's gyro tempco from a still temperature sweep (docs/faults.md)
+        if a.controller != "predictive":
+            raise UserError(f"--thermal-calibration: only the predictive stack compensates the gyro's temperature; "
+                            f"not {a.controller!r}")
+        from twin.faults.thermal import thermal_calibration
+        overrides = {"controller.predictive.gyro_tempco_sensor_rad_s_per_c": list(thermal_calibration(seed=a.seed))}
     try:
         rows = campaign.run_campaign(a.scenario, a.controller, seed=a.seed, kinds=kinds, start_s=a.start,
-                                     progress=say, jobs=a.jobs)
+                                     progress=say, jobs=a.jobs, overrides=overrides)
     except SimulationUnstableError as e:      # the fault-free run itself
         raise UserError(_unstable_message(e, {})) from None
     paths = campaign.write(rows, out)
@@ -614,6 +621,8 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--jobs", type=int, default=1, help="parallel processes for the faulted runs (default 1)")
     f.add_argument("--out", help="output folder (default runs/faults-<controller>-<time>/)")
     f.add_argument("--quiet", action="store_true", help="no progress lines")
+    f.add_argument("--thermal-calibration", action="store_true",
+                   help="predictive with its unit's gyro temperature coefficient (a factory thermal calibration)")
     f.set_defaults(func=cmd_faults)
     q = sub.add_parser("reproduce", help="run the thesis' experiments and write a side-by-side report")
     q.add_argument("--out", help="output folder (default runs/reproduce-<time>/)")
