@@ -81,6 +81,11 @@ class PredictiveSettings:
         lost steps; the thesis stack 3.08 deg, 68 lost).
         pan_goal: the pan goal near the pan axis, the keyhole and the pan trajectory (controllers/pointing/pan_goal.py
         PanGoalSettings: its fields, their sources and the measurements that chose them).
+        gyro_tempco_sensor_rad_s_per_c: the unit's gyro bias temperature coefficient (X_s, Y_s, Z_s) [rad/s per C]
+        from a thermal calibration (controllers/core/health.py fit_gyro_tempco: the unit at rest while its
+        temperature changes); the gyro samples are corrected by it times the die temperature's change since
+        power-on (TEMP_OUT). Default 0: the datasheet gives no typical coefficient (only +-20 deg/s over
+        -40 ... 85 C, PS-MPU-6000A sec. 6.1), so an uncalibrated unit is not compensated (docs/faults.md).
     """
 
     mcu_period_s: float = 0.01
@@ -91,9 +96,16 @@ class PredictiveSettings:
     offset_tau_s: float = 1.0
     tilt_margin_rad: float = 0.5 * DEG
     pan_goal: PanGoalSettings = field(default_factory=PanGoalSettings)
+    gyro_tempco_sensor_rad_s_per_c: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         c = "PredictiveSettings"
+        tc = self.gyro_tempco_sensor_rad_s_per_c
+        if not (isinstance(tc, tuple) and len(tc) == 3 and all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and abs(v) <= 0.01
+                for v in tc)):
+            raise bad(c, "gyro_tempco_sensor_rad_s_per_c", tc, "3 numbers in [-0.01, 0.01] rad/s per C "
+                      "(0.57 deg/s per C, beyond the datasheet's +-20 deg/s over 125 C)")
         for name in ("mcu_period_s", "history_s", "offset_tau_s"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -197,7 +209,7 @@ class PredictiveStack:
     signals = ("est_roll_rad", "est_pitch_rad", "est_yaw_rad", "pan_ref_rad", "tilt_ref_rad", "calibrating",
                "chassis_rate_x_rad_s", "chassis_rate_y_rad_s", "chassis_rate_z_rad_s", "tilt_ref_clamped",
                "pan_offset_rad", "tilt_offset_rad", "in_keyhole", "calibration_segment",
-               "calibration_residual_mg") + health.SIGNALS
+               "calibration_residual_mg", "pan_residual_rad", "tilt_residual_rad") + health.SIGNALS
 
     def __init__(self, config: PredictiveStackConfig):
         self.config = config
@@ -241,10 +253,27 @@ class PredictiveStack:
         warm = getattr(self, "retained", None) is not None and self.retained.valid
         if warm:
             self._calib = prev if (prev is not None and prev.done) else None
+            self._restore(self.retained.stack_state)
         else:
             self._calib = self._make_calibration()
         self._cal_goal: tuple[int, dict[str, float]] | None = None
         self._health_reset()
+
+    def _retain(self) -> dict:
+        """What the MCU's retained RAM keeps of the chip models (module doc of controllers/core/health.py): the
+        chips keep their last target through a restart, so the restarted models must know it."""
+        return {"models": {a: RampModel.from_model(m) for a, m in self.models.items()},
+                "pending": list(self.pending), "q0": dict(self.q0), "offset": dict(self.offset),
+                "pan_unwrap": (self._pan.unwrapped_rad, self._pan._last_wrapped_rad), "snap": self._snap}
+
+    def _restore(self, st: dict | None) -> None:
+        if not st:
+            return
+        self.models = {a: RampModel.from_model(m) for a, m in st["models"].items()}
+        self.pending = deque(st["pending"])
+        self.q0, self.offset = dict(st["q0"]), dict(st["offset"])
+        self._pan.unwrapped_rad, self._pan._last_wrapped_rad = st["pan_unwrap"]
+        self._snap = st["snap"]
 
     # ------------------------------------------------------------------ survival (controllers/core/health.py)
     def _health_reset(self) -> None:
@@ -256,6 +285,11 @@ class PredictiveStack:
         self._ticks = health.TickMonitor(self.config.period_s)
         self._last: Command | None = None
         self._measured = {"pan": True, "tilt": True}
+        if self._warm:                          # bridge the FIFO's samples of the downtime to the retained one
+            self._imu_guard.resume(self.retained.imu_last_sample)
+        self._temp = health.TemperatureMonitor(self.config.predictive.gyro_tempco_sensor_rad_s_per_c)
+        self._resid = health.ResidualMonitor(self.config.period_s)
+        self._temp.t_ref_c = self.retained.temperature_ref_c
 
     def _health_inputs(self, imu: ImuChunk, encoders: EncoderReading, t_s: float) -> tuple[ImuChunk, EncoderReading]:
         """The chunk cleaned, the encoders gated against the chip models (after _advance_models); a warm start
@@ -267,13 +301,20 @@ class PredictiveStack:
             pred = {a: self.models[a].x + self.q0[a] + self.offset[a] for a in ("pan", "tilt")}
         encoders, self._measured = self._enc_guard.filter(encoders, pred, wrap={"pan": True})
         if self._warm and math.isfinite(encoders.pan_rad):
-            self._warm_start(encoders.pan_rad)
+            self._warm_start(encoders.pan_rad, imu)
         return imu, encoders
 
-    def _warm_start(self, pan_rad: float) -> None:
+    def _warm_start(self, pan_rad: float, imu: ImuChunk) -> None:
+        """The retained attitude, bias and accelerometer correction. If the chunk continues the retained last
+        sample (the FIFO kept the downtime's samples, the guard bridged what it lost), the estimator resumes at
+        that sample and integrates the downtime: the whole rotation, the chassis' own included. Else (the FIFO was
+        reset) the heading is the retained one plus the pan turned since (the chassis' turn is not observable)."""
         est, r = self.estimator, self.retained
         bx, by, bz = r.gyro_bias_sensor_rad_s
-        yaw = r.heading_now(pan_rad)
+        last = r.imu_last_sample
+        h = self._imu_guard.s.sample_period_s
+        resumed = last is not None and len(imu) > 0 and float(imu.t_s[0]) - float(last[0]) <= 1.5 * h
+        yaw = r.yaw_rad if resumed else r.heading_now(pan_rad)
         est.calibrating, est.calibration_still = False, True
         est._initialized = True                          # the retained attitude, not one accelerometer sample's
         if isinstance(est, QuaternionAttitude):
@@ -283,6 +324,10 @@ class PredictiveStack:
                 est.start_calibrated(R_body_from_ned(r.roll_rad, r.pitch_rad, yaw).T, [bx, by, bz], cal.correction())
             est.bias = [bz, by, -bx]                     # sensor (X_s, Y_s, Z_s) -> FRD (Z_s, Y_s, -X_s)
             est.q = quat_from_R(R_body_from_ned(r.roll_rad, r.pitch_rad, yaw).T)
+            if resumed and r.filter_state is not None:   # exactly the retained quaternion and bias
+                est.q, est.bias = tuple(r.filter_state[0]), list(r.filter_state[1])
+            if resumed:
+                est.t_last_s = float(last[0])
         else:
             est.gyro_bias_rad_s = [bx, by, bz]
             est._set_angles(r.roll_rad, r.pitch_rad)
@@ -305,7 +350,8 @@ class PredictiveStack:
         """Slews inside the gyro's range; the retained state stored; the health flags published; while the chunk
         held no sample (after the calibration) the last command and signals again instead of a stop."""
         flags = {**self._imu_guard.flags, **self._enc_guard.flags, "health_tick_late": self._ticks.late,
-                 "health_restart": getattr(self, "_restart_flag", False)}
+                 "health_restart": getattr(self, "_restart_flag", False), "health_imu_temperature": self._temp.flag,
+                 "health_drive_residual": self._resid.flag}
         self._restart_flag = False
         if self._last is not None and not calibrating and math.isnan(cmd.diagnostics.get("pan_ref_rad", 0.0)):
             cmd = Command(self._last.pan_rate_rad_s, self._last.tilt_rate_rad_s,
@@ -319,6 +365,10 @@ class PredictiveStack:
                               else self.estimator.gyro_bias_rad_s)
             d = cmd.diagnostics
             self.retained.store(bias, d["est_roll_rad"], d["est_pitch_rad"], d["est_yaw_rad"], pan_rad)
+            if isinstance(self.estimator, QuaternionAttitude):
+                self.retained.filter_state = (tuple(self.estimator.q), list(self.estimator.bias))
+            self.retained.imu_last_sample = self._imu_guard.last_good
+            self.retained.stack_state = self._retain()
         diag = dict(cmd.diagnostics)
         diag.update({k: float(v) for k, v in flags.items()})
         diag["health_imu_filled_samples"] = float(self._imu_guard.filled)
@@ -369,6 +419,8 @@ class PredictiveStack:
         return m.x
 
     def step(self, imu: ImuChunk, encoders: EncoderReading, t_s: float) -> Command:
+        imu = self._temp.correct(imu)            # the gyro bias' temperature change (TEMP_OUT), if calibrated
+        self.retained.temperature_ref_c = self._temp.t_ref_c
         if self._calib is not None and not self._calib.done:
             return self._calibration_step(imu, encoders, t_s)
         self._advance_models(t_s)
@@ -395,6 +447,10 @@ class PredictiveStack:
         if self.q0 is None:
             self.q0 = dict(meas)
         k = min(1.0, c.period_s / p.offset_tau_s)
+        resid = {a: (meas[a] - (self.models[a].x + self.q0[a]) - self.offset[a]) if self._measured[a] else 0.0
+                 for a in ("pan", "tilt")}
+        if not calibrating:
+            self._resid.update(resid)
         for a in ("pan", "tilt"):                       # encoder - model: belt deflection, slip (slow, low-passed)
             if self._enc_guard.flags["health_drive_mismatch"] and self._measured[a]:
                 self._resync(a, meas[a])
@@ -407,7 +463,8 @@ class PredictiveStack:
                 "chassis_rate_x_rad_s": math.nan, "chassis_rate_y_rad_s": math.nan,
                 "chassis_rate_z_rad_s": math.nan, "tilt_ref_clamped": 0.0, "pan_offset_rad": self.offset["pan"],
                 "tilt_offset_rad": self.offset["tilt"], "est_roll_rad": roll, "est_pitch_rad": pitch,
-                "est_yaw_rad": yaw, "in_keyhole": float(self.in_keyhole)}
+                "est_yaw_rad": yaw, "in_keyhole": float(self.in_keyhole), "pan_residual_rad": resid["pan"],
+                "tilt_residual_rad": resid["tilt"]}
         g = np.asarray(imu.gyro_rad_s, dtype=float)
         ok = np.all(np.isfinite(g), axis=1) if len(imu) else np.zeros(0, bool)
         if calibrating or not ok.any():

@@ -176,6 +176,29 @@ def fault_from_table(table: dict[str, Any], where: str = "[[faults]]") -> Fault:
         raise ParameterError(f"{where} ({kind}): {msg}") from None
 
 
+def _exact_user(si: float, k: float) -> float:
+    """The shortest decimal x with x * k == si exactly (what :func:`fault_from_table` reads back), else si / k."""
+    for digits in range(17):
+        c = round(si / k, digits)
+        if c * k == si:
+            return c + 0.0           # no -0.0
+    return si / k
+
+
+def fault_to_table(fault: Fault) -> dict[str, Any]:
+    """A Fault as its ``[[faults]]`` table in the user's units (the inverse of :func:`fault_from_table`: reading
+    the table back gives an equal Fault), every parameter explicit."""
+    out: dict[str, Any] = {"kind": fault.KIND}
+    for f in dataclasses.fields(fault):
+        user, k = _toml_name(f.name)
+        v = getattr(fault, f.name)
+        if isinstance(v, tuple):
+            out[user] = [_exact_user(float(x), k) if k != 1.0 else x for x in v]
+        else:
+            out[user] = _exact_user(float(v), k) if k != 1.0 else v
+    return out
+
+
 def _scaled(where: str, kind: str, key: str, v: Any, k: float) -> Any:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise ParameterError(f"{where} ({kind}): {key} = {v!r} is not allowed; expected a number")
@@ -259,10 +282,11 @@ class ImuBiasStep(Fault):
 class ImuTemperatureRamp(Fault):
     """The die temperature rises at ``rate_c_per_s`` for the first half of the window and falls back in the
     second; the twin's unit's drawn bias tempcos (gyro sigma 0.02 deg/s/C, accel 0.1 mg/C, twin/sensors/
-    imu_params.py) turn it into offsets. Assumption: 2 C/s (sun on the housing after a cloud), 4 s: +4 C peak."""
+    imu_params.py) turn it into offsets, and TEMP_OUT (registers 65-66), which the MCPU reads every tick, shows it.
+    Assumption: 2 C/s (sun on the housing after a cloud), 4 s: +4 C peak."""
 
     LAYER = "imu"
-    DETECTED_BY = ()
+    DETECTED_BY = ("health_imu_temperature",)
     duration_s: float = 4.0
     rate_c_per_s: float = 2.0
 
@@ -361,7 +385,7 @@ class DriveObstruction(Fault):
     twin/plant/params.py), so the axis stalls and the rotor slips (lost steps are this fault's effect)."""
 
     LAYER = "drive"
-    DETECTED_BY = ("health_drive_mismatch",)
+    DETECTED_BY = ("health_drive_mismatch", "health_drive_residual")
     duration_s: float = 0.5
     axis: str = "tilt"
     torque_nm: float = 2.0
@@ -378,7 +402,7 @@ class DriveReset(Fault):
     to 0; the rotor stops where it is) and the chip ignores the commands of the window (assumption: 0.1 s)."""
 
     LAYER = "drive"
-    DETECTED_BY = ("health_drive_mismatch",)
+    DETECTED_BY = ("health_drive_mismatch", "health_drive_residual")
     duration_s: float = 0.1
     axis: str = "pan"
 
@@ -393,7 +417,7 @@ class I2cCommandLost(Fault):
     target (assumption: 0.2 s, four commands)."""
 
     LAYER = "i2c"
-    DETECTED_BY = ("health_drive_mismatch",)
+    DETECTED_BY = ("health_drive_mismatch", "health_drive_residual")
     duration_s: float = 0.2
 
 
@@ -434,14 +458,23 @@ class TickOverrun(Fault):
 @register_fault("mcpu_restart")
 @dataclass(frozen=True)
 class McpuRestart(Fault):
-    """The controller host restarts: for ``duration_s`` no tick runs (no command: the drives keep the last target;
-    the IMU samples are lost), then the controller's state is reset (``reset(seed)``) and it runs again.
-    Assumption: 0.2 s (a watchdog reset). What survives a restart is the controller's business (its non-volatile
-    store, controllers/core/health.py)."""
+    """The controller host restarts: for ``duration_s`` no tick runs (no command: the drives keep the last target),
+    then the controller's state is reset (``reset(seed)``) and it runs again. Assumption: 0.2 s (a watchdog reset).
+    What survives a restart is the controller's business (its non-volatile store, controllers/core/health.py).
+
+    ``fifo``: the MPU-6050 is a separate chip on the I2C bus, which a watchdog reset of the MCPU does not reset: it
+    samples on into its FIFO, which keeps the newest 1024 // 12 = 85 frames (RM-MPU-6000A register 116), and the
+    restarted MCPU reads them at its first tick ("kept", default; assumption: the boot code reads the FIFO before
+    it re-configures the IMU) or resets the FIFO at boot (USER_CTRL FIFO_RESET, register 106: "reset", the
+    downtime's samples lost)."""
 
     LAYER = "host"
     DETECTED_BY = ("health_restart",)
     duration_s: float = 0.2
+    fifo: str = "kept"
+
+    def _check(self, o: str) -> None:
+        _choice(o, "fifo", self.fifo, ("kept", "reset"))
 
 
 # =========================================================================================== base
@@ -486,7 +519,7 @@ class BaseFastTurn(Fault):
 
 def _register_with_the_loader() -> None:
     from scenarios.loader import set_fault_parser
-    set_fault_parser(fault_from_table)
+    set_fault_parser(fault_from_table, fault_to_table)
 
 
 _register_with_the_loader()
