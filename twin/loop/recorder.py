@@ -8,6 +8,10 @@ declares ``TICK_SIGNALS`` and writes its row in ``publish``; the recorder writes
 """
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+from typing import Callable
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -27,10 +31,57 @@ def _R_from_quat(q_wxyz: np.ndarray) -> np.ndarray:
     return Rotation.from_quat(frames.quat_xyzw_from_wxyz(q_wxyz)).as_matrix()
 
 
+@dataclass
+class Segment:
+    """One segment of a streamed run (:class:`Streaming`): the tables of its ticks, as ``Recorder.finish`` would
+    give them for those rows alone (``ticks``, ``fine``, ``imu`` read during them, ``diagnostics``)."""
+
+    index: int
+    first_tick: int                  # the run's tick index of row 0 (0 = the run's first tick)
+    ticks: dict[str, np.ndarray]
+    fine: dict[str, np.ndarray]
+    imu: dict[str, np.ndarray]
+    diagnostics: dict[str, np.ndarray]
+    last: bool
+
+
+#: the decimated tables a streamed run keeps (RunResult.ticks/.fine/.imu, the plots) have at most this many rows
+MAX_TICK_ROWS = 20_000
+MAX_FINE_ROWS = 50_000
+MAX_IMU_ROWS = 50_000
+
+
+@dataclass
+class Streaming:
+    """A run processed in segments of ``segment_ticks`` controller ticks (docs/speed.md, "Long runs"): at the end of
+    each, the recorder hands the :class:`Segment` to ``sink`` (which may rewrite its columns in place), keeps every
+    k-th row of it (k chosen so that the whole run keeps at most ``max_rows`` = (ticks, fine, imu) rows) and drops
+    the rest, so its memory does not grow with the run's duration."""
+
+    segment_ticks: int
+    sink: Callable[[Segment], None]
+    max_rows: tuple[int, int, int] = (MAX_TICK_ROWS, MAX_FINE_ROWS, MAX_IMU_ROWS)
+    #: the MPU-6050's output samples per controller tick (500 Hz at 20 Hz), for the imu table's stride
+    imu_per_tick: float = 25.0
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.segment_ticks, (int, np.integer)) and self.segment_ticks >= 1):
+            raise ValueError(f"Streaming.segment_ticks = {self.segment_ticks!r} is not allowed; expected an integer >= 1")
+        if len(self.max_rows) != 3 or any(not (isinstance(m, (int, np.integer)) and m >= 1) for m in self.max_rows):
+            raise ValueError(f"Streaming.max_rows = {self.max_rows!r} is not allowed; expected 3 integers >= 1")
+
+
 class Recorder:
+    """The run's tables. ``first_tick``: the twin's tick index at the run's start (a second :meth:`Twin.run`
+    continues from the current state: rows start at 0, ``t_s`` is the true time). ``streaming``: a
+    :class:`Streaming` (the run in segments; the tables left after :meth:`finish` are decimated, ``decimation``
+    says by how much), or None: everything kept at full rate."""
+
     def __init__(self, n_ticks: int, fine_per_tick: int, parts, signals: tuple[str, ...] | None = None,
-                 desired_fn=None):
+                 desired_fn=None, first_tick: int = 0, streaming: Streaming | None = None):
         self.n = n_ticks
+        self.first_tick = int(first_tick)
+        self.streaming = streaming
         self.desired_fn = desired_fn or (lambda t: (0.0, 0.0, 0.0))
         spec = {"t_s": 0, "pan_cmd_rad_s": 0, "tilt_cmd_rad_s": 0, "pan_ref_rad": 0, "tilt_ref_rad": 0,
                 "roll_residual_rad": 0, "est_euler_rad": 3}
@@ -39,23 +90,43 @@ class Recorder:
                 if k in spec:
                     raise ValueError(f"tick signal {k!r} published twice ({type(part).__name__})")
                 spec[k] = w
-        self.ticks = {k: np.full(n_ticks, _NAN) if w == 0 else np.full((n_ticks, w), _NAN) for k, w in spec.items()}
-        nf = n_ticks * fine_per_tick
+        self._spec = spec
         self._fine_per_tick = fine_per_tick
-        self._fine_t = np.full(nf, _NAN)
-        self._fine_pos = np.full((nf, len(_fine_bodies()), 3), _NAN)
-        self._fine_quat = np.full((nf, len(_fine_bodies()), 4), _NAN)
+        self._rows = n_ticks if streaming is None else max(1, min(streaming.segment_ticks, n_ticks))
+        self._seg_start = 0              # the run's tick index (0-based) of the current segment's first row
+        self._seg_index = 0
         self.diagnostics: dict[str, np.ndarray] = {}
-        if signals is not None:
-            self.diagnostics = {k: np.full(n_ticks, _NAN) for k in signals}
+        self._diag_keys: list[str] = list(signals) if signals is not None else []
+        self._alloc()
         self.fine: dict[str, np.ndarray] = {}
         self.imu: dict[str, np.ndarray] = {}
         self.camera_frames: tuple[np.ndarray, np.ndarray] | None = None
         self.placement: dict | None = None
         self.eis: dict[str, np.ndarray] | None = None    # per video frame, twin/loop/eis_part.py
+        #: a streamed run: the stride of the tables kept, {"ticks": k, "fine": k, "imu": k}; None: full rate
+        self.decimation: dict[str, int] | None = None
+        if streaming is not None:
+            mt, mf, mi = streaming.max_rows
+            n_fine = n_ticks * fine_per_tick
+            n_imu = int(math.ceil(n_ticks * streaming.imu_per_tick))
+            self.decimation = {"ticks": max(1, -(-n_ticks // mt)), "fine": max(1, -(-n_fine // mf)),
+                               "imu": max(1, -(-n_imu // mi))}
+            self._kept: dict[str, list] = {"ticks": [], "fine": [], "imu": [], "diagnostics": []}
+            self._imu_seen = 0
+
+    def _alloc(self) -> None:
+        rows, spec = self._rows, self._spec
+        self.ticks = {k: np.full(rows, _NAN) if w == 0 else np.full((rows, w), _NAN) for k, w in spec.items()}
+        nf = rows * self._fine_per_tick
+        self._fine_t = np.full(nf, _NAN)
+        self._fine_pos = np.full((nf, len(_fine_bodies()), 3), _NAN)
+        self._fine_quat = np.full((nf, len(_fine_bodies()), 4), _NAN)
+        self.diagnostics = {k: np.full(rows, _NAN) for k in self._diag_keys}
 
     def tick(self, i: int, t_s: float, inputs, cmd, parts) -> None:
-        """Record tick i (state at t_s, before the tick's physics steps). Frame conversions happen in finish()."""
+        """Record tick i (the twin's tick index; state at t_s, before the tick's physics steps). Frame conversions
+        happen in finish()."""
+        i = i - self.first_tick - self._seg_start
         T = self.ticks
         T["t_s"][i] = t_s
         T["pan_cmd_rad_s"][i] = cmd.pan_rate_rad_s
@@ -69,23 +140,38 @@ class Recorder:
         for k, v in dg.items():
             arr = self.diagnostics.get(k)
             if arr is None:
-                arr = self.diagnostics[k] = np.full(self.n, _NAN)
+                arr = self.diagnostics[k] = np.full(self._rows, _NAN)
+                self._diag_keys.append(k)
             arr[i] = float(v)
 
     def fine_tick(self, i: int, truth) -> None:
-        """Copy tick i's truth samples (world-frame poses at 200 Hz) from the truth part's buffer."""
+        """Copy tick i's truth samples (i: the run's tick, 0-based; world-frame poses at 200 Hz) from the truth
+        part's buffer."""
         n = truth.j
-        a = i * self._fine_per_tick
+        a = (i - self._seg_start) * self._fine_per_tick
         self._fine_t[a:a + n] = truth.t[:n]
         self._fine_pos[a:a + n] = truth.pos[:n]
         self._fine_quat[a:a + n] = truth.quat[:n]
+
+    def end_tick(self, i: int, imu_part) -> None:
+        """After tick i (the run's tick, 0-based) is recorded: a streamed run closes its segment when it is full,
+        with the MPU-6050 stream read during it (taken from ``imu_part``'s kept chunks). A no-op otherwise."""
+        if self.streaming is None or i + 1 - self._seg_start < self._rows or i + 1 >= self.n:
+            return
+        imu = imu_part.stream()
+        imu_part.chunks.clear()
+        self._close_segment(self._rows, imu, last=False)
+        self._seg_start = i + 1
+        self._rows = max(1, min(self.streaming.segment_ticks, self.n - self._seg_start))
+        self._alloc()
 
     def _desired_R(self, t_s: np.ndarray) -> np.ndarray:
         e = np.array([self.desired_fn(float(t)) for t in t_s], dtype=float).reshape(-1, 3)
         return frames.R_ned_from_frd_from_euler(e)
 
-    def finish(self, imu_stream: dict[str, np.ndarray]) -> None:
-        T = self.ticks
+    def _derive(self, rows: int) -> tuple[dict, dict]:
+        """The tick and truth tables of the buffers' first ``rows`` ticks, MuJoCo's world frame turned into NED."""
+        T = {k: v[:rows] for k, v in self.ticks.items()}
         R_cam = frames.R_ned_from_frd(_R_from_quat(T.pop("_cam_xquat_world_wxyz")))
         R_base = frames.R_ned_from_frd(_R_from_quat(T.pop("_base_xquat_world_wxyz")))
         base_xpos = T.pop("_base_xpos_world_m")
@@ -97,14 +183,49 @@ class Recorder:
         T["optical_axis_ned"] = R_cam[:, :, 0]
         T["optical_axis_desired_ned"] = R_des[:, :, 0]
         T["cam_euler_rad"] = frames.euler_from_R_ned_from_frd(R_cam)
-        F = {"t_s": self._fine_t}
+        nf = rows * self._fine_per_tick
+        F = {"t_s": self._fine_t[:nf]}
         for j, b in enumerate(_fine_bodies()):
-            F[f"{b}_pos_world_m"] = self._fine_pos[:, j]
-            F[f"{b}_quat_world_wxyz"] = self._fine_quat[:, j]
+            F[f"{b}_pos_world_m"] = self._fine_pos[:nf, j]
+            F[f"{b}_quat_world_wxyz"] = self._fine_quat[:nf, j]
         F["cam_quat_ned_wxyz"] = frames.quat_wxyz_from_R(frames.R_ned_from_frd(_R_from_quat(F["tilt_quat_world_wxyz"])))
         F["desired_quat_ned_wxyz"] = frames.quat_wxyz_from_R(self._desired_R(F["t_s"]))
-        self.fine = F
-        self.imu = imu_stream
+        return T, F
+
+    def _close_segment(self, rows: int, imu: dict[str, np.ndarray], last: bool) -> None:
+        T, F = self._derive(rows)
+        D = {k: v[:rows] for k, v in self.diagnostics.items()}
+        seg = Segment(self._seg_index, self._seg_start, T, F, imu, D, last)
+        self.streaming.sink(seg)
+        self._seg_index += 1
+        dec, fpt = self.decimation, self._fine_per_tick
+        g = self._seg_start + np.arange(rows)
+        kt = g % dec["ticks"] == 0
+        kf = (self._seg_start * fpt + np.arange(rows * fpt)) % dec["fine"] == 0
+        ni = len(next(iter(imu.values()))) if imu else 0
+        ki = (self._imu_seen + np.arange(ni)) % dec["imu"] == 0
+        self._imu_seen += ni
+        K = self._kept
+        K["ticks"].append({k: v[kt] for k, v in seg.ticks.items()})
+        K["fine"].append({k: v[kf] for k, v in seg.fine.items()})
+        K["imu"].append({k: np.asarray(v)[ki] for k, v in seg.imu.items()})
+        K["diagnostics"].append(({k: v[kt] for k, v in seg.diagnostics.items()}, int(kt.sum())))
+
+    def finish(self, imu_stream: dict[str, np.ndarray]) -> None:
+        """The run's tables: all of them at full rate, or (a streamed run) the last segment to the sink and the
+        decimated tables kept (``imu_stream``: the MPU-6050 output not yet handed to a segment)."""
+        if self.streaming is None:
+            self.ticks, self.fine = self._derive(self.n)
+            self.imu = imu_stream
+            return
+        self._close_segment(self.n - self._seg_start, imu_stream, last=True)
+        K = self._kept
+        cat = lambda parts: {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}  # noqa: E731
+        self.ticks, self.fine, self.imu = cat(K["ticks"]), cat(K["fine"]), cat(K["imu"])
+        keys = list(dict.fromkeys(k for d, _ in K["diagnostics"] for k in d))     # a signal may start late
+        self.diagnostics = {k: np.concatenate([d.get(k, np.full(n, _NAN)) for d, n in K["diagnostics"]])
+                            for k in keys}
+        self._kept = {}
 
 
 def _fine_bodies() -> tuple[str, ...]:

@@ -366,22 +366,26 @@ class Twin:
 
     # ------------------------------------------------------------------ a whole run, recorded
     def run(self, controller, duration_s: float, desired_fn=None, progress=None,
-            camera_fps: float = 0.0, camera_size: tuple[int, int] = (320, 240), eis=None, eis_start_s: float = 0.0) -> Recorder:
+            camera_fps: float = 0.0, camera_size: tuple[int, int] = (320, 240), eis=None, eis_start_s: float = 0.0,
+            streaming=None) -> Recorder:
         """Run ``duration_s`` of simulated time from the current state. ``desired_fn(t) -> (roll, pitch, yaw)``
         [rad, NED] is the desired camera attitude used for the truth columns (LOS error); default level, looking
         north. ``camera_fps`` > 0 renders the camera's view (MuJoCo offscreen, headless with MUJOCO_GL=egl) into
         ``rec.camera_frames``. ``controller`` is a v1 or v2 controller (controllers/core/interface.py). ``eis`` (a
         controllers.eis.EisSettings) runs the MCPU's EIS on the controller's inputs (twin/loop/eis_part.py) into
-        ``rec.eis``."""
+        ``rec.eis``. ``streaming`` (twin/loop/recorder.py Streaming): the run in segments, handed to its sink. A
+        second call continues from the current state with a fresh recorder (rows from 0, the true time)."""
         if not (isinstance(duration_s, (int, float)) and math.isfinite(duration_s) and duration_s > 0):
             raise ValueError(f"duration_s = {duration_s!r} is not allowed; expected a finite number > 0")
         port = ControllerPort(controller, self.config.model.loop, self.config.model.drive.command_latency_s)
         n_ticks = int(round(duration_s / (self.n_tick * self.h)))
-        rec = Recorder(n_ticks, self.n_tick // self.n_truth, self.parts, port.signals, desired_fn)
+        rec = Recorder(n_ticks, self.n_tick // self.n_truth, self.parts, port.signals, desired_fn,
+                       first_tick=self.tick_index, streaming=streaming)
         rec.placement = port.schedule.placement()
         if port.mcu is not None:
             self.schedule = port.schedule
         self.imu_part.keep = True
+        self.imu_part.chunks = []          # this run's stream only
         self._view = CameraView(self.m, camera_size, camera_fps) if camera_fps > 0 else None
         eis_part = None
         if eis is not None:
@@ -399,6 +403,7 @@ class Twin:
                 last = self._mcpu_tick(port, imu, enc, t_s, last)
                 self.advance(last, mcu=port.mcu, recorder=rec)
                 rec.fine_tick(i, self.truth)
+                rec.end_tick(i, self.imu_part)
                 if progress is not None:
                     progress(i + 1, n_ticks)
         finally:
