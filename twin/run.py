@@ -60,6 +60,7 @@ from twin.loop.twin import Twin, TwinConfig
 from twin.oracle import OracleTruth  # registers the 'oracle' controller
 from twin.drives.stepper import ramp_limits
 from twin.outputs.timeseries import write_timeseries_csv
+from twin.loop.recorder import STREAM_ABOVE_S, STREAM_SEGMENT_S
 from twin.faults.inject import as_faults, with_base_faults
 
 
@@ -89,6 +90,9 @@ class RunResult:
     video: bool = False
     #: the held-still baseline's 200 Hz truth (same columns as ``fine``), None when no baseline ran
     baseline_fine: dict[str, np.ndarray] | None = None
+    #: a streamed run (``meta["stream"]``): the files written during the run ("timeseries", "recording"), which
+    #: ``write`` links (or copies) into place; ``ticks``/``fine``/``imu`` are then decimated tables
+    spooled: dict[str, Path] | None = None
 
     def resolved_scenario(self) -> dict[str, Any]:
         """The scenario exactly as run, as the TOML table ``scenario.resolved.toml`` holds (scenarios/loader.py
@@ -128,7 +132,10 @@ class RunResult:
         paths["metrics"].write_text(json.dumps(self.metrics, indent=2, allow_nan=False) + "\n")
         paths["scenario"].write_text(_RESOLVED_HEADER + tomli_w.dumps(self.resolved_scenario()))
         say("timeseries")
-        write_timeseries_csv(paths["timeseries"], self.ticks, self.diagnostics)
+        if self.spooled is not None:
+            _place_spooled(self.spooled["timeseries"], paths["timeseries"])
+        else:
+            write_timeseries_csv(paths["timeseries"], self.ticks, self.diagnostics)
         if plots:
             say("plots")
             from twin.outputs.plots import write_plots
@@ -137,7 +144,11 @@ class RunResult:
         if self.video and self.camera_frames is not None:
             from twin.outputs.video import write_video
             paths["video"] = write_video(out / "video.mp4", self)
-        if rrd or spawn:
+        if (rrd or spawn) and self.spooled is not None:
+            say("recording")
+            paths["recording"] = _spooled_recording(self.spooled, out / (custom_rrd.name if custom_rrd is not None
+                                                                         else "recording.rrd"), spawn)
+        elif rrd or spawn:
             say("recording")
             from twin.outputs.recording import write_recording
             target = out / (custom_rrd.name if custom_rrd is not None else "recording.rrd")
@@ -370,8 +381,10 @@ def _hold_los(s: Scenario, cfg: TwinConfig, base: Any, meta: dict[str, Any], tra
     desired = _truth_desired_fn(s, base)
     pan0, tilt0 = pointing_at_desired(Twin(cfg, base, seed=s.seed), desired(0.0))
     hold = Twin(replace(cfg, initial_pan_rad=pan0, initial_tilt_rad=tilt0), base, seed=s.seed)
-    hrec = hold.run(HoldController(cfg.model.loop.controller_dt_s), s.duration_s, desired_fn=desired)
-    return compute_metrics(hrec.ticks, hrec.fine, meta, transient_s=transient_s)["los_error_deg"]
+    st = _streamed(s.duration_s, None, meta, transient_s)
+    hrec = hold.run(HoldController(cfg.model.loop.controller_dt_s), s.duration_s, desired_fn=desired,
+                    **_stream_kw(st, cfg))
+    return _metrics_of(hrec, st, meta, transient_s)["los_error_deg"]
 
 
 def hold_baseline(scenario: Scenario | str | Path, *, duration_s: float | None = None, seed: int | None = None,
@@ -393,7 +406,8 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
         seed: int | None = None, overrides: dict[str, Any] | None = None, baseline: bool | Mapping[str, Any] = True,
         progress: Callable[[int, int], None] | None = None, camera_fps: float = 0.0,
         camera_size: tuple[int, int] | None = None, video: bool = False, eis: Any = None,
-        faults: Any = None, stage: Callable[[str], None] | None = None) -> RunResult:
+        faults: Any = None, stage: Callable[[str], None] | None = None, segment_s: float | None = None,
+        record: bool = True) -> RunResult:
     """Run a scenario; ``camera_fps`` > 0 also renders the camera's tele and wide view (``camera_size`` W x H px,
     default 320 x 240) for the recording (slower). ``video=True`` renders at the video rate and size
     (twin/outputs/video.py: 30 fps, 480 x 270 unless given) for this run *and* the hold baseline (same seed), so
@@ -406,7 +420,14 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
 
     ``baseline``: True simulates the hold baseline for ``attenuation_db``; False skips it; a mapping is a baseline
     computed before by :func:`hold_baseline` for the same scenario, seed, duration and twin overrides (the caller
-    keys it so), used as is."""
+    keys it so), used as is.
+
+    ``segment_s``: a run longer than ``STREAM_ABOVE_S`` (600 s, the power-on still included) is processed in segments
+    of ``STREAM_SEGMENT_S`` (60 s) with memory that does not grow with its duration (docs/speed.md, "Long runs");
+    ``segment_s`` > 0 streams any run in segments that long, 0 never. A streamed run's metrics are the whole-run
+    ones (tests/integration/test_streaming.py), its timeseries.csv and (``record``) recording.rrd are written at
+    full rate during the run (``RunResult.spooled``), and its ``ticks``/``fine``/``imu`` are decimated
+    (``meta["stream"]``). A run with video, rendered frames or the EIS is never streamed."""
     extra = dict(overrides or {})
     s = resolve_scenario(scenario, duration_s=duration_s, seed=seed, overrides=overrides)
     eis_o = {k[len("eis."):]: v for k, v in s.overrides.items() if k.startswith("eis.")}
@@ -479,23 +500,26 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
         stage("stabilized run")
     t0 = time.perf_counter()
     # the EIS's own filter powers on for the last 2.5 s of a power-on sweep (its final still dwell, >= 3 s)
-    rec = twin.run(ctrl, s.duration_s + pre_s, desired_fn=desired, progress=part(0), eis=eis_cfg,
+    st = _streamed(s.duration_s + pre_s, segment_s, meta, transient, video=video or bool(camera_fps),
+                   eis=eis_cfg is not None, files=True, record=record, yaw_cam0=yaw_cam0 if s.experiment is None else 0.0,
+                   tilt_range=(g.tilt_min_rad, g.tilt_max_rad) if s.experiment is None else None)
+    rec = twin.run(ctrl, s.duration_s + pre_s, desired_fn=desired, progress=part(0), eis=eis_cfg, **_stream_kw(st, cfg),
                    eis_start_s=max(0.0, pre_s - 2.5), **cam_kw)
     wall = time.perf_counter() - t0
-    if s.experiment is None:
+    if s.experiment is None and st is None:        # a streamed run's segments got it (_StreamedRun)
         rec.ticks["est_euler_rad"][:, 2] += yaw_cam0
     metrics = {"scenario": s.name, "seed": s.seed, "base_seed": s.base.get("seed", s.seed),
                "duration_s": s.duration_s, "controller": name,
                "wall_s": wall, "realtime_factor": (s.duration_s + pre_s) / wall if wall > 0 else None,
                "placement": rec.placement}
-    metrics.update(compute_metrics(rec.ticks, rec.fine, meta, transient_s=transient))
+    metrics.update(_metrics_of(rec, st, meta, transient))
     warnings: list[str] = []
     if metrics["los_error_deg"] is None:
         warnings.append(f"no statistics: the run ends at {s.duration_s:g} s, before the statistics window opens at "
                         f"{transient - pre_s:g} s ({_settle_text(s)}a {transient - pre_s - s.settle_s:g} s controller "
                         f"start-up); run longer than {transient - pre_s:g} s")
     if s.experiment is None:
-        reach = desired_out_of_reach(rec.fine, g.tilt_min_rad, g.tilt_max_rad)
+        reach = desired_out_of_reach(rec.fine, g.tilt_min_rad, g.tilt_max_rad) if st is None else st.metrics.reach
         metrics["desired_out_of_reach"] = reach
         if reach["samples"]:
             warnings.append(f"the desired axis left the gimbal's reachable set (tilt [{g.tilt_min_rad / DEG:g}, "
@@ -523,14 +547,16 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
         if stage is not None:
             stage("hold baseline")
         hold = Twin(replace(cfg, initial_pan_rad=pan0, initial_tilt_rad=tilt0), base, seed=s.seed)
+        hst = _streamed(s.duration_s + pre_s, segment_s, meta, transient, video=video)
         hrec = hold.run(HoldController(cfg.model.loop.controller_dt_s), s.duration_s + pre_s, desired_fn=desired,
+                        **_stream_kw(hst, cfg),
                         progress=part(n_ticks), **(cam_kw if video else {}))
     baseline_fine = None
     if want_hold:
         if given is not None:
             hold_los, hold_jit = given, None
         else:
-            hm = compute_metrics(hrec.ticks, hrec.fine, meta, transient_s=transient)
+            hm = _metrics_of(hrec, hst, meta, transient)
             hold_los, hold_jit = hm["los_error_deg"], hm["los_jitter_deg"]
             metrics["los_jitter_hold_deg"] = hold_jit
             metrics["hold_start_pan_tilt_deg"] = [pan0 / DEG, tilt0 / DEG]
@@ -546,8 +572,126 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
                              "overrides": s.overrides or None, "base": s.base,
                              "python_controller": None if controller is None or isinstance(controller, str)
                              else f"{type(controller).__module__}.{type(controller).__qualname__}"}
+    if st is not None:
+        _stream_outcome(st, rec, meta, warnings)
     result = RunResult(s, name, metrics, rec.ticks, rec.fine, rec.imu, rec.diagnostics, meta, rec.camera_frames,
                        eis=rec.eis, baseline_fine=baseline_fine)
     if video:
         result.video, result.hold_fine, result.hold_camera_frames = True, hrec.fine, hrec.camera_frames
+    if st is not None:
+        result.spooled, result._spool = st.files(), st      # the spool folder lives as long as the result
     return result
+
+
+# ------------------------------------------------------------------ long runs: the run in segments (issue 12 sec. 4)
+# STREAM_ABOVE_S, STREAM_SEGMENT_S: twin/loop/recorder.py (the CLI's memory estimate uses them too)
+
+
+def stream_segment_s(duration_s: float, segment_s: float | None = None, *, video: bool = False,
+                     eis: bool = False) -> float | None:
+    """The segment length [s] a run of ``duration_s`` is streamed in, or None (whole-run): ``segment_s`` None =
+    automatic (``STREAM_SEGMENT_S`` above ``STREAM_ABOVE_S``, never with video, rendered frames or the EIS), 0 =
+    never, > 0 = always (an error with video, frames or the EIS, which keep their frames in memory)."""
+    if segment_s is None:
+        return STREAM_SEGMENT_S if duration_s > STREAM_ABOVE_S and not (video or eis) else None
+    if not (isinstance(segment_s, (int, float)) and math.isfinite(segment_s) and segment_s >= 0):
+        raise OverrideError(f"segment_s = {segment_s!r} is not allowed; expected a finite number >= 0 (0: never "
+                            "stream)")
+    if segment_s == 0:
+        return None
+    if video or eis:
+        raise OverrideError(f"segment_s = {segment_s!r} is not allowed with video, rendered camera frames or the EIS "
+                            "(their frames are kept whole); expected 0 or None")
+    return float(segment_s)
+
+
+class _StreamedRun:
+    """The sink of a streamed run's segments (twin/loop/recorder.py Streaming): the yaw of the estimate made NED,
+    the metrics accumulated (twin/evaluation/streaming.py), timeseries.csv appended and (``record``) the rerun
+    recording streamed to its file, all in a spool folder of their own (removed with this object)."""
+
+    def __init__(self, segment_s: float, meta: dict[str, Any], transient_s: float, *, files: bool = False,
+                 record: bool = False, yaw_cam0: float = 0.0, tilt_range: tuple[float, float] | None = None):
+        import weakref
+        from twin.evaluation.streaming import StreamingMetrics
+        from twin.outputs.timeseries import TimeseriesCsvWriter
+        self.segment_s, self.yaw_cam0, self.segments = segment_s, yaw_cam0, 0
+        if files:
+            meta["stream"] = {"segment_s": segment_s}            # in the recording's run info too
+        self.dir = Path(tempfile.mkdtemp(prefix="ptz-twin-stream-"))
+        self._cleanup = weakref.finalize(self, shutil.rmtree, str(self.dir), True)
+        self.metrics = StreamingMetrics(meta, transient_s=transient_s, tilt_range_rad=tilt_range, spool_dir=self.dir)
+        self.csv = TimeseriesCsvWriter(self.dir / "timeseries.csv") if files else None
+        self.rrd = None
+        if files and record:
+            from twin.outputs.recording import RecordingWriter
+            self.rrd = RecordingWriter(self.dir / "recording.rrd", meta)
+
+    def __call__(self, seg) -> None:
+        if self.yaw_cam0:
+            seg.ticks["est_euler_rad"][:, 2] += self.yaw_cam0
+        self.metrics.add(seg.ticks, seg.fine, last=seg.last)
+        if self.csv is not None:
+            self.csv.append(seg.ticks, seg.diagnostics)
+        if self.rrd is not None:
+            self.rrd.add(seg.ticks, seg.fine, seg.imu)
+        self.segments += 1
+
+    def files(self) -> dict[str, Path]:
+        out = {}
+        if self.csv is not None:
+            out["timeseries"] = self.csv.close()
+        if self.rrd is not None:
+            out["recording"] = self.rrd.close()
+        return out
+
+
+def _streamed(duration_s: float, segment_s: float | None, meta: dict[str, Any], transient_s: float, *,
+              video: bool = False, eis: bool = False, **kw) -> _StreamedRun | None:
+    seg = stream_segment_s(duration_s, segment_s, video=video, eis=eis)
+    return None if seg is None else _StreamedRun(seg, meta, transient_s, **kw)
+
+
+def _stream_kw(st: _StreamedRun | None, cfg: TwinConfig) -> dict[str, Any]:
+    """Twin.run's ``streaming`` argument for a streamed run (none otherwise)."""
+    if st is None:
+        return {}
+    from twin.loop.recorder import Streaming
+    dt = cfg.model.loop.controller_dt_s
+    imu_hz = cfg.imu.gyro_rate_hz / (1 + cfg.imu.smplrt_div)
+    return {"streaming": Streaming(max(1, int(round(st.segment_s / dt))), st, imu_per_tick=imu_hz * dt)}
+
+
+def _metrics_of(rec, st: _StreamedRun | None, meta: dict[str, Any], transient_s: float) -> dict:
+    return compute_metrics(rec.ticks, rec.fine, meta, transient_s=transient_s) if st is None else st.metrics.result()
+
+
+def _stream_outcome(st: _StreamedRun, rec, meta: dict[str, Any], warnings: list[str]) -> None:
+    """What a streamed run says about itself in meta (and metrics.json's warnings)."""
+    meta["stream"] = {**meta.get("stream", {}), "segment_s": st.segment_s, "segments": st.segments, "decimation": dict(rec.decimation),
+                      "note": "metrics, timeseries.csv and recording.rrd at full rate; RunResult.ticks/.fine/.imu "
+                              "and the plots keep every k-th row (decimation)"}
+    if st.csv is not None and st.csv.dropped:
+        meta["stream"]["csv_dropped_signals"] = list(st.csv.dropped)
+        warnings.append(f"timeseries.csv has no column for the controller signals {', '.join(st.csv.dropped)}: "
+                        "they first appeared after the first segment of this streamed run (declare them in the "
+                        "controller's `signals`)")
+
+
+def _place_spooled(src: Path, dst: Path) -> None:
+    """A file written during a streamed run into the output folder: a hard link (no copy) where possible."""
+    try:
+        os.link(src, dst)
+    except OSError:
+        shutil.copyfile(src, dst)
+
+
+def _spooled_recording(spooled: dict[str, Path], dst: Path, spawn: bool) -> Path:
+    if "recording" not in spooled:
+        raise OverrideError("this streamed run wrote no recording (run(..., record=False)); write it with rrd=False")
+    _place_spooled(spooled["recording"], dst)
+    if spawn:
+        import sys
+        print("ptz-twin: warning: --spawn: a streamed run's recording is a file; open it with the rerun viewer",
+              file=sys.stderr)
+    return dst

@@ -45,6 +45,10 @@ class Segment:
     last: bool
 
 
+#: runs longer than this [s of simulated time] are streamed in segments of STREAM_SEGMENT_S (twin/run.py
+#: stream_segment_s, docs/speed.md "Long runs"); shorter ones keep their whole tables at full rate
+STREAM_ABOVE_S = 600.0
+STREAM_SEGMENT_S = 60.0
 #: the decimated tables a streamed run keeps (RunResult.ticks/.fine/.imu, the plots) have at most this many rows
 MAX_TICK_ROWS = 20_000
 MAX_FINE_ROWS = 50_000

@@ -63,6 +63,7 @@ class _Writer:
 
     def __init__(self, rec: rr.RecordingStream) -> None:
         self.rec = rec
+        self.styled: set[str] = set()      # the static styling is logged once per path (a streamed run)
 
     def series(self, path: str, t_s: np.ndarray | None, values: np.ndarray | None, *,
                names: Sequence[str], colors: Sequence[Sequence[int]]) -> None:
@@ -71,7 +72,9 @@ class _Writer:
         ok = _finite_rows(t_s, values)
         if not np.any(ok):
             return
-        self.rec.log(path, rr.SeriesLines(names=list(names), colors=[list(c) for c in colors]), static=True)
+        if path not in self.styled:
+            self.rec.log(path, rr.SeriesLines(names=list(names), colors=[list(c) for c in colors]), static=True)
+            self.styled.add(path)
         self.rec.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=t_s[ok])],
                               columns=rr.Scalars.columns(scalars=values[ok]))
 
@@ -135,9 +138,8 @@ def _finite_rows(*arrays: np.ndarray) -> np.ndarray:
     return ok
 
 
-def _log_world(rec: rr.RecordingStream, ticks: Mapping[str, Any], fine: Mapping[str, Any]) -> None:
+def _log_world_static(rec: rr.RecordingStream) -> None:
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-    tf = _arr(fine, "t_s")
     for body, (kind, size, rgb) in _BODY_SHAPES.items():
         path = f"world/{body}"
         if kind == "box":
@@ -145,6 +147,14 @@ def _log_world(rec: rr.RecordingStream, ticks: Mapping[str, Any], fine: Mapping[
         else:
             rec.log(path, rr.Cylinders3D(radii=[size[0]], lengths=[size[1]], colors=[rgb], fill_mode="solid"),
                     static=True)
+    for name in ("actual", "desired"):
+        rec.log(f"world/optical_axis/{name}", rr.Arrows3D.from_fields(colors=[_RGB[name]], radii=[0.004]), static=True)
+
+
+def _log_world(rec: rr.RecordingStream, ticks: Mapping[str, Any], fine: Mapping[str, Any]) -> None:
+    tf = _arr(fine, "t_s")
+    for body in _BODY_SHAPES:
+        path = f"world/{body}"
         pos, quat = _arr(fine, f"{body}_pos_world_m"), _arr(fine, f"{body}_quat_world_wxyz")
         if tf is None or pos is None or quat is None or tf.size == 0:
             continue
@@ -167,7 +177,6 @@ def _log_world(rec: rr.RecordingStream, ticks: Mapping[str, Any], fine: Mapping[
             continue
         ok = _finite_rows(t, axis_ned, origin)
         path = f"world/optical_axis/{name}"
-        rec.log(path, rr.Arrows3D.from_fields(colors=[_RGB[name]], radii=[0.004]), static=True)
         rec.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=t[ok])],
                          columns=rr.Arrows3D.columns(vectors=AXIS_ARROW_LENGTH_M * axis_ned[ok] * _NED_TO_WORLD,
                                                      origins=origin[ok]))
@@ -206,17 +215,22 @@ def _log_series(w: _Writer, ticks: Mapping[str, Any], fine: Mapping[str, Any], i
             w.series(f"plots/truth/{name}", t, np.degrees(truth[:, i]), names=[f"true {name}"], colors=[_RGB["truth"]])
 
 
-def _log_faults(rec: rr.RecordingStream, w: _Writer, ticks: Mapping[str, Any]) -> None:
+def _log_faults(rec: rr.RecordingStream, w: _Writer, ticks: Mapping[str, Any],
+                prev: dict[str, float] | None = None) -> None:
     """``plots/faults/<kind>``: 1 while a fault of that kind is active (twin/faults/); ``faults``: a text log line
-    at each start and end."""
+    at each start and end. ``prev``: each fault column's last value before these rows (updated; a streamed run)."""
     t = _arr(ticks, "t_s")
     if t is None:
         return
+    prev = {} if prev is None else prev
     for key in sorted(k for k in ticks if k.startswith("fault_")):
         on = _arr(ticks, key)
         kind = key[len("fault_"):]
         w.series(f"plots/faults/{kind}", t, on, names=[kind], colors=[(220, 60, 60)])
-        edges = np.flatnonzero(np.diff(np.r_[0.0, np.nan_to_num(on)]) != 0)
+        on0 = np.nan_to_num(on)
+        edges = np.flatnonzero(np.diff(np.r_[prev.get(key, 0.0), on0]) != 0)
+        if on0.size:
+            prev[key] = float(on0[-1])
         for i in edges:
             rec.set_time(TIMELINE, duration=float(t[i]))
             rec.log("faults", rr.TextLog(f"{kind} {'starts' if on[i] > 0 else 'ends'}",
@@ -264,6 +278,59 @@ def _spawn_viewer(rec: rr.RecordingStream) -> bool:
         return False
 
 
+class RecordingWriter:
+    """The recording written as the run goes (a streamed run, twin/loop/recorder.py Streaming): :meth:`add` logs one
+    segment's tables (or the whole run's) to the file sink, which rerun writes out as the data arrive, so only one
+    segment is in memory; :meth:`close` flushes and writes the footer. The file is opened at the first
+    :meth:`add` (the blueprint frames the camera's first position)."""
+
+    def __init__(self, path: str | Path, meta: Mapping[str, Any] | None = None, *, spawn: bool = False,
+                 with_image: bool = False, with_video: bool = False):
+        self.path = Path(path)
+        self.meta = dict(meta or {})
+        self.spawn, self.with_image, self.with_video = spawn, with_image, with_video
+        self.rec: rr.RecordingStream | None = None
+        self._w: _Writer | None = None
+        self._faults: dict[str, float] = {}
+
+    def _open(self, fine: Mapping[str, Any] | None) -> None:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        cam = _arr(fine, "tilt_pos_world_m")
+        ok = np.all(np.isfinite(cam), axis=1) if cam is not None and cam.ndim == 2 and cam.shape[0] else None
+        cam0 = cam[ok][0] if ok is not None and ok.any() else np.zeros(3)
+        blueprint = _blueprint(self.with_image, cam0, with_video=self.with_video)
+        rec = self.rec = rr.RecordingStream("ptz-twin")
+        rec.set_log_time_enabled(False)  # only sim_time: the file does not depend on the wall clock of the writer
+        if self.spawn and _spawn_viewer(rec):
+            rec.set_sinks(rr.FileSink(str(self.path)), rr.GrpcSink(), default_blueprint=blueprint)
+        else:
+            rec.save(self.path, default_blueprint=blueprint)
+        self._w = _Writer(rec)
+        meta = self.meta
+        name = " / ".join(str(meta[k]) for k in ("scenario", "controller") if meta.get(k) is not None)
+        if name:
+            rec.send_recording_name(name)
+        rec.log("run_info", rr.TextDocument("```json\n" + json.dumps(meta, indent=2, default=str) + "\n```",
+                                            media_type=rr.MediaType.MARKDOWN), static=True)
+        _log_world_static(rec)
+
+    def add(self, ticks: Mapping[str, Any], fine: Mapping[str, Any], imu: Mapping[str, Any]) -> None:
+        if self.rec is None:
+            self._open(fine)
+        _log_world(self.rec, ticks, fine)
+        _log_series(self._w, ticks, fine, imu)
+        _log_faults(self.rec, self._w, ticks, self._faults)
+
+    def close(self) -> Path:
+        if self.rec is None:
+            self._open(None)
+        try:
+            self.rec.flush()
+        finally:
+            self.rec.disconnect()  # closes the file sink and writes the footer
+        return self.path
+
+
 def write_recording(path: str | Path, ticks: Mapping[str, Any], fine: Mapping[str, Any], imu: Mapping[str, Any],
                     meta: Mapping[str, Any] | None, *, spawn: bool = False,
                     camera_frames: tuple[Any, Any] | None = None, jpeg_quality: int = 80,
@@ -282,33 +349,13 @@ def write_recording(path: str | Path, ticks: Mapping[str, Any], fine: Mapping[st
         if not video.is_file() or not np.all(np.isfinite(video_t_s)):
             raise ValueError(f"write_recording: video = {str(video)!r} with {video_t_s.size} frame times is not "
                              "allowed; expected an existing MP4 file and finite frame times [s]")
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    meta = dict(meta or {})
-    cam = _arr(fine, "tilt_pos_world_m")
-    ok = np.all(np.isfinite(cam), axis=1) if cam is not None and cam.ndim == 2 and cam.shape[0] else None
-    cam0 = cam[ok][0] if ok is not None and ok.any() else np.zeros(3)
-    blueprint = _blueprint(camera_frames is not None, cam0, with_video=video is not None)
-    rec = rr.RecordingStream("ptz-twin")
-    rec.set_log_time_enabled(False)  # only sim_time: the file does not depend on the wall clock of the writer
-    if spawn and _spawn_viewer(rec):
-        rec.set_sinks(rr.FileSink(str(out)), rr.GrpcSink(), default_blueprint=blueprint)
-    else:
-        rec.save(out, default_blueprint=blueprint)
+    w = RecordingWriter(path, meta, spawn=spawn, with_image=camera_frames is not None, with_video=video is not None)
     try:
-        name = " / ".join(str(meta[k]) for k in ("scenario", "controller") if meta.get(k) is not None)
-        if name:
-            rec.send_recording_name(name)
-        rec.log("run_info", rr.TextDocument("```json\n" + json.dumps(meta, indent=2, default=str) + "\n```",
-                                            media_type=rr.MediaType.MARKDOWN), static=True)
-        _log_world(rec, ticks, fine)
-        _log_series(_Writer(rec), ticks, fine, imu)
-        _log_faults(rec, _Writer(rec), ticks)
+        w.add(ticks, fine, imu)
         if checked_frames is not None:
-            _log_frames(rec, *checked_frames, jpeg_quality)
+            _log_frames(w.rec, *checked_frames, jpeg_quality)
         if video is not None:
-            _log_video(rec, video, video_t_s)
+            _log_video(w.rec, video, video_t_s)
     finally:
-        rec.flush()
-        rec.disconnect()  # closes the file sink and writes the footer
-    return out
+        w.close()
+    return w.path
