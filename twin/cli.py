@@ -267,8 +267,11 @@ def cmd_run(a: argparse.Namespace) -> int:
     if a.controller is not None and a.controller not in CONTROLLERS:
         raise UserError(f"unknown controller {a.controller!r}; available: {', '.join(CONTROLLERS)}")
     from twin.loop.recorder import memory_check   # issue 12 sec. 4: refuse before starting what cannot fit
+    eis_table = dict(s.eis or {})                  # video, frames and the EIS keep their runs whole (not streamed)
+    whole = bool(a.video or a.camera_fps or a.eis or eis_table.pop("enabled", bool(eis_table)))
     if (msg := memory_check(a.duration or s.duration_s, rrd=not a.no_rrd and seeds is None,
-                            processes=min(a.jobs or os.cpu_count() or 1, len(seeds)) if seeds else 1)):
+                            processes=min(a.jobs or os.cpu_count() or 1, len(seeds)) if seeds else 1,
+                            stream=False if whole else None, out_dir=a.out or "runs")):
         raise UserError(msg)
     stamp = time.strftime("%Y%m%d-%H%M%S")
     out = Path(a.out) if a.out else Path("runs") / f"{s.name}-{stamp}"

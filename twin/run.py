@@ -656,10 +656,11 @@ def _stream_kw(st: _StreamedRun | None, cfg: TwinConfig) -> dict[str, Any]:
     """Twin.run's ``streaming`` argument for a streamed run (none otherwise)."""
     if st is None:
         return {}
-    from twin.loop.recorder import Streaming
+    from twin.loop import recorder as R
     dt = cfg.model.loop.controller_dt_s
     imu_hz = cfg.imu.gyro_rate_hz / (1 + cfg.imu.smplrt_div)
-    return {"streaming": Streaming(max(1, int(round(st.segment_s / dt))), st, imu_per_tick=imu_hz * dt)}
+    return {"streaming": R.Streaming(max(1, int(round(st.segment_s / dt))), st, imu_per_tick=imu_hz * dt,
+                                     max_rows=(R.MAX_TICK_ROWS, R.MAX_FINE_ROWS, R.MAX_IMU_ROWS))}
 
 
 def _metrics_of(rec, st: _StreamedRun | None, meta: dict[str, Any], transient_s: float) -> dict:

@@ -238,39 +238,93 @@ def _fine_bodies() -> tuple[str, ...]:
 
 
 # ------------------------------------------------------------------ long runs: what a run's memory will be
-#: Peak resident memory of ``ptz-twin run boat`` (the run, its hold baseline, metrics, CSV, plots), a straight line
-#: in the simulated duration, measured with /usr/bin/time -v at 60, 600 and 3600 s (docs/speed.md, "Long runs"):
-#: everything recorded is kept at full rate (ticks 20 Hz, truth 200 Hz, the MPU-6050's 500 Hz stream) because the
-#: metrics are computed on it, so memory is proportional to the duration and bounded by it.
+#: Peak resident memory of ``ptz-twin run boat`` (the run, its hold baseline, metrics, CSV, plots), measured with
+#: /usr/bin/time -v (docs/speed.md, "Long runs"). Up to STREAM_ABOVE_S everything recorded is kept at full rate
+#: (ticks 20 Hz, truth 200 Hz, the MPU-6050's 500 Hz stream) and the metrics are computed on it: a straight line in
+#: the simulated duration.
 PEAK_BASE_BYTES = 355e6            # line through 376 MB at 60 s and 1596 MB at 3600 s (544 MB at 600 s: 3 % below)
 PEAK_PER_SIM_S_BYTES = 0.345e6
 #: extra when the rerun recording is written: rerun-sdk itself (468 MB at 60 s) and its column batches per second
 PEAK_RRD_BASE_BYTES = 90e6
 PEAK_PER_SIM_S_RRD_BYTES = 0.25e6
+#: A streamed run (longer than STREAM_ABOVE_S): one segment in memory and the decimated tables (at most MAX_*_ROWS),
+#: so its peak does not depend on the duration; measured at 3600 s (docs/speed.md), the larger of that and the
+#: whole-run line at STREAM_ABOVE_S (the decimated tables fill up to their maximum between the two).
+PEAK_STREAM_BYTES = 600e6
+PEAK_STREAM_RRD_BYTES = 700e6
 #: margin on the estimate before a run is refused (the line's scatter between the measurements is below 10 %)
 PEAK_MARGIN = 1.25
+#: Disk a streamed run writes per simulated second (docs/speed.md "Long runs", measured at 3600 s): timeseries.csv,
+#: recording.rrd, and the metrics' spool of the run and its hold baseline (removed at the end of the run).
+DISK_CSV_PER_SIM_S_BYTES = 34e3
+DISK_RRD_PER_SIM_S_BYTES = 80e3
+DISK_SPOOL_PER_SIM_S_BYTES = 2 * 6.7e3
 
 
-def peak_memory_bytes(duration_s: float, rrd: bool = True, processes: int = 1) -> float:
-    """Estimated peak resident memory [bytes] of ``processes`` runs of ``duration_s`` in parallel."""
+def streamed(duration_s: float) -> bool:
+    """Whether a run of ``duration_s`` is streamed in segments by default (twin/run.py stream_segment_s)."""
+    return float(duration_s) > STREAM_ABOVE_S
+
+
+def peak_memory_bytes(duration_s: float, rrd: bool = True, processes: int = 1, stream: bool | None = None) -> float:
+    """Estimated peak resident memory [bytes] of ``processes`` runs of ``duration_s`` in parallel (``stream``:
+    streamed in segments; default: above STREAM_ABOVE_S)."""
+    if streamed(duration_s) if stream is None else stream:
+        return processes * (PEAK_STREAM_RRD_BYTES if rrd else PEAK_STREAM_BYTES)
     per_s = PEAK_PER_SIM_S_BYTES + (PEAK_PER_SIM_S_RRD_BYTES if rrd else 0.0)
     return processes * (PEAK_BASE_BYTES + (PEAK_RRD_BASE_BYTES if rrd else 0.0) + per_s * float(duration_s))
 
 
+def disk_bytes(duration_s: float, rrd: bool = True, runs: int = 1) -> float:
+    """Estimated disk [bytes] that ``runs`` streamed runs of ``duration_s`` write (outputs and spool)."""
+    per_s = DISK_CSV_PER_SIM_S_BYTES + DISK_SPOOL_PER_SIM_S_BYTES + (DISK_RRD_PER_SIM_S_BYTES if rrd else 0.0)
+    return runs * per_s * float(duration_s)
+
+
 def memory_check(duration_s: float, rrd: bool = True, processes: int = 1,
-                 available_bytes: float | None = None) -> str | None:
-    """One line refusing a run whose estimated peak memory (times PEAK_MARGIN) exceeds the available memory
-    (psutil's ``virtual_memory().available`` unless given); None when it fits."""
+                 available_bytes: float | None = None, *, stream: bool | None = None, runs: int | None = None,
+                 disk_free_bytes: float | None = None, out_dir=None) -> str | None:
+    """One line refusing a run that cannot fit, None when it fits. A run kept whole (up to STREAM_ABOVE_S, or
+    ``stream=False``: video, frames, the EIS) is refused when its estimated peak memory times PEAK_MARGIN exceeds the
+    available memory (psutil's ``virtual_memory().available`` unless given). A streamed run's memory does not grow
+    with its duration: it is refused only when the files it writes (:func:`disk_bytes` of ``runs``, default
+    ``processes``) times PEAK_MARGIN exceed the free disk (``disk_free_bytes``, default: the smaller of the free space
+    at ``out_dir``'s nearest existing folder and at the temporary folder, which holds the spool)."""
     if available_bytes is None:
         import psutil
         available_bytes = float(psutil.virtual_memory().available)
-    need = PEAK_MARGIN * peak_memory_bytes(duration_s, rrd, processes)
+    is_stream = streamed(duration_s) if stream is None else stream
+    need = PEAK_MARGIN * peak_memory_bytes(duration_s, rrd, processes, is_stream)
+    par = f" x {processes} processes" if processes > 1 else ""
+    if is_stream:
+        if need > available_bytes:
+            return (f"--duration {duration_s:g} s (streamed in segments) needs about {need / 1e9:.1f} GB of memory"
+                    f"{par} but {available_bytes / 1e9:.1f} GB is available")
+        runs = processes if runs is None else runs
+        free = _disk_free_bytes(out_dir) if disk_free_bytes is None else float(disk_free_bytes)
+        need_disk = PEAK_MARGIN * disk_bytes(duration_s, rrd, runs)
+        if need_disk <= free:
+            return None
+        fit = free / (PEAK_MARGIN * disk_bytes(1.0, rrd, runs))
+        return (f"--duration {duration_s:g} s writes about {need_disk / 1e9:.1f} GB of files"
+                f"{f' x {runs} runs' if runs > 1 else ''} (timeseries.csv" + (", recording.rrd" if rrd else "")
+                + f" and the metrics' spool) but {free / 1e9:.1f} GB of disk is free; the longest that fits is about "
+                f"{fit:.0f} s" + ("" if not rrd else " (--no-rrd saves the recording's share)"))
     if need <= available_bytes:
         return None
     per_s = PEAK_PER_SIM_S_BYTES + (PEAK_PER_SIM_S_RRD_BYTES if rrd else 0.0)
     base = PEAK_BASE_BYTES + (PEAK_RRD_BASE_BYTES if rrd else 0.0)
     fit = max(0.0, (available_bytes / (PEAK_MARGIN * processes) - base) / per_s)
-    par = f" x {processes} processes" if processes > 1 else ""
     return (f"--duration {duration_s:g} s needs about {need / 1e9:.1f} GB of memory{par} (everything is recorded at "
             f"full rate) but {available_bytes / 1e9:.1f} GB is available; the longest that fits is about "
             f"{fit:.0f} s" + ("" if not rrd else " (--no-rrd saves the recording's share)"))
+
+
+def _disk_free_bytes(out_dir) -> float:
+    import shutil
+    import tempfile
+    from pathlib import Path
+    p = Path(out_dir).resolve() if out_dir is not None else Path.cwd()
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return float(min(shutil.disk_usage(p).free, shutil.disk_usage(tempfile.gettempdir()).free))
