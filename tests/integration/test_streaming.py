@@ -147,3 +147,28 @@ def test_segment_lengths_are_checked_and_long_runs_stream_by_default():
             tr.stream_segment_s(10.0, bad)
     with pytest.raises(tr.OverrideError, match="EIS"):
         tr.stream_segment_s(10.0, 5.0, eis=True)
+
+
+def test_a_recording_written_in_segments_holds_the_same_rows_as_one_written_whole(tmp_path):
+    """RecordingWriter.add per segment against write_recording of the whole tables (synthetic run of
+    tests/integration/test_recording.py with a fault active across the segment boundary: its start and end are
+    logged once each, not again at the boundary)."""
+    from tests.integration.test_recording import read_entities, synthetic_run
+    from twin.outputs.recording import RecordingWriter, write_recording
+    ticks, fine, imu, meta = synthetic_run(4.0)
+    ticks["fault_imu_dropout"] = ((ticks["t_s"] >= 1.0) & (ticks["t_s"] < 3.0)).astype(float)
+    write_recording(tmp_path / "whole.rrd", ticks, fine, imu, meta)
+    w = RecordingWriter(tmp_path / "seg.rrd", meta)
+    for lo, hi in ((0.0, 2.0), (2.0, 4.0)):
+        part = lambda tab: {k: v[(tab["t_s"] >= lo) & (tab["t_s"] < hi)] for k, v in tab.items()}  # noqa: E731
+        w.add(part(ticks), part(fine), part(imu))
+    w.close()
+
+    def rows(path):
+        return {e: sorted(float(t) for b in batches if "sim_time" in b.schema.names
+                          for t in b.column("sim_time").cast("int64").to_numpy())
+                for e, batches in read_entities(path).items()}
+    whole, seg = rows(tmp_path / "whole.rrd"), rows(tmp_path / "seg.rrd")
+    assert whole.keys() == seg.keys() and "/faults" in whole and len(whole["/faults"]) == 2
+    for e in whole:
+        assert seg[e] == whole[e], e

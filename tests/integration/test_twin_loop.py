@@ -88,6 +88,22 @@ def test_same_seed_gives_identical_results_and_another_seed_differs():
     assert not np.array_equal(a.imu["gyro_rad_s"], c.imu["gyro_rad_s"])
 
 
+def test_a_second_run_continues_from_the_current_state_with_rows_from_zero_and_the_true_time():
+    """Twin.run twice (1 s, then 1 s) is one 2 s run of the same seed: the second recorder's rows start at 0, its
+    time column carries on at 1 s, its IMU stream starts where the first one's ended (no sample twice, none lost)."""
+    def twin():
+        return Twin(TwinConfig(), BoatMotion.from_dict({"sea_state": 4, "wave_heading_deg": 60, "seed": 2}), seed=2)
+    whole = twin().run(HoldController(), 2.0)
+    tw = twin()
+    first, second = tw.run(HoldController(), 1.0), tw.run(HoldController(), 1.0)
+    assert second.ticks["t_s"].size == 20 and second.ticks["t_s"][0] == pytest.approx(1.0, abs=1e-12)
+    assert second.fine["t_s"][0] == pytest.approx(1.0, abs=1e-12)
+    for tab in ("ticks", "fine", "imu"):
+        for k, v in getattr(whole, tab).items():
+            np.testing.assert_array_equal(np.concatenate((getattr(first, tab)[k], getattr(second, tab)[k])), v,
+                                          err_msg=f"{tab}[{k!r}]")
+
+
 @pytest.mark.parametrize("axis", ["pan", "tilt"])
 def test_identification_reproduces_fig_6_5(axis):
     """Fig. 6.5 identified the drive with the profile both axes shared on the bench; the default tilt is the

@@ -214,6 +214,17 @@ class Recorder:
         K["fine"].append({k: v[kf] for k, v in seg.fine.items()})
         K["imu"].append({k: np.asarray(v)[ki] for k, v in seg.imu.items()})
         K["diagnostics"].append(({k: v[kt] for k, v in seg.diagnostics.items()}, int(kt.sum())))
+        if len(K["ticks"]) >= 32:                     # one piece per table, not one per segment
+            self._merge_kept()
+
+    def _merge_kept(self) -> None:
+        K = self._kept
+        cat = lambda parts: [{k: np.concatenate([p[k] for p in parts]) for k in parts[0]}]  # noqa: E731
+        K["ticks"], K["fine"], K["imu"] = cat(K["ticks"]), cat(K["fine"]), cat(K["imu"])
+        keys = list(dict.fromkeys(k for d, _ in K["diagnostics"] for k in d))     # a signal may start late
+        n = sum(m for _, m in K["diagnostics"])
+        K["diagnostics"] = [({k: np.concatenate([d.get(k, np.full(m, _NAN)) for d, m in K["diagnostics"]])
+                              for k in keys}, n)]
 
     def finish(self, imu_stream: dict[str, np.ndarray]) -> None:
         """The run's tables: all of them at full rate, or (a streamed run) the last segment to the sink and the
@@ -223,13 +234,10 @@ class Recorder:
             self.imu = imu_stream
             return
         self._close_segment(self.n - self._seg_start, imu_stream, last=True)
-        K = self._kept
-        cat = lambda parts: {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}  # noqa: E731
-        self.ticks, self.fine, self.imu = cat(K["ticks"]), cat(K["fine"]), cat(K["imu"])
-        keys = list(dict.fromkeys(k for d, _ in K["diagnostics"] for k in d))     # a signal may start late
-        self.diagnostics = {k: np.concatenate([d.get(k, np.full(n, _NAN)) for d, n in K["diagnostics"]])
-                            for k in keys}
-        self._kept = {}
+        self._merge_kept()
+        K, self._kept = self._kept, {}
+        self.ticks, self.fine, self.imu = K["ticks"][0], K["fine"][0], K["imu"][0]
+        self.diagnostics = K["diagnostics"][0][0]
 
 
 def _fine_bodies() -> tuple[str, ...]:
