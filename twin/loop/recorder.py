@@ -258,15 +258,15 @@ PEAK_PER_SIM_S_RRD_BYTES = 0.25e6
 #: A streamed run (longer than STREAM_ABOVE_S): one segment in memory and the decimated tables (at most MAX_*_ROWS),
 #: so its peak does not depend on the duration; measured at 3600 s (docs/speed.md), the larger of that and the
 #: whole-run line at STREAM_ABOVE_S (the decimated tables fill up to their maximum between the two).
-PEAK_STREAM_BYTES = 600e6
-PEAK_STREAM_RRD_BYTES = 700e6
+PEAK_STREAM_BYTES = 570e6          # 566 MB measured at 3600 s with --no-rrd
+PEAK_STREAM_RRD_BYTES = 570e6      # 563 MB with the recording streamed to its file (rerun's batches are sent out)
 #: margin on the estimate before a run is refused (the line's scatter between the measurements is below 10 %)
 PEAK_MARGIN = 1.25
 #: Disk a streamed run writes per simulated second (docs/speed.md "Long runs", measured at 3600 s): timeseries.csv,
 #: recording.rrd, and the metrics' spool of the run and its hold baseline (removed at the end of the run).
-DISK_CSV_PER_SIM_S_BYTES = 34e3
-DISK_RRD_PER_SIM_S_BYTES = 80e3
-DISK_SPOOL_PER_SIM_S_BYTES = 2 * 6.7e3
+DISK_CSV_PER_SIM_S_BYTES = 33e3   # 117.8 MB in 3600 s
+DISK_RRD_PER_SIM_S_BYTES = 79e3   # 284.3 MB in 3600 s
+DISK_SPOOL_PER_SIM_S_BYTES = 2 * 6.7e3   # 8 B per value: LOS, error (2), sample period at 200 Hz, angle at 30 fps
 
 
 def streamed(duration_s: float) -> bool:
