@@ -501,10 +501,11 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
     t0 = time.perf_counter()
     # the EIS's own filter powers on for the last 2.5 s of a power-on sweep (its final still dwell, >= 3 s)
     st = _streamed(s.duration_s + pre_s, segment_s, meta, transient, video=video or bool(camera_fps),
-                   eis=eis_cfg is not None, files=True, record=record, yaw_cam0=yaw_cam0 if s.experiment is None else 0.0,
+                   eis=eis_cfg is not None, files=True, record=record,
+                   yaw_cam0=yaw_cam0 if s.experiment is None else 0.0,
                    tilt_range=(g.tilt_min_rad, g.tilt_max_rad) if s.experiment is None else None)
-    rec = twin.run(ctrl, s.duration_s + pre_s, desired_fn=desired, progress=part(0), eis=eis_cfg, **_stream_kw(st, cfg),
-                   eis_start_s=max(0.0, pre_s - 2.5), **cam_kw)
+    rec = twin.run(ctrl, s.duration_s + pre_s, desired_fn=desired, progress=part(0), eis=eis_cfg,
+                   eis_start_s=max(0.0, pre_s - 2.5), **_stream_kw(st, cfg), **cam_kw)
     wall = time.perf_counter() - t0
     if s.experiment is None and st is None:        # a streamed run's segments got it (_StreamedRun)
         rec.ticks["est_euler_rad"][:, 2] += yaw_cam0
@@ -669,7 +670,8 @@ def _metrics_of(rec, st: _StreamedRun | None, meta: dict[str, Any], transient_s:
 
 def _stream_outcome(st: _StreamedRun, rec, meta: dict[str, Any], warnings: list[str]) -> None:
     """What a streamed run says about itself in meta (and metrics.json's warnings)."""
-    meta["stream"] = {**meta.get("stream", {}), "segment_s": st.segment_s, "segments": st.segments, "decimation": dict(rec.decimation),
+    meta["stream"] = {**meta.get("stream", {}), "segment_s": st.segment_s, "segments": st.segments,
+                      "decimation": dict(rec.decimation),
                       "note": "metrics, timeseries.csv and recording.rrd at full rate; RunResult.ticks/.fine/.imu "
                               "and the plots keep every k-th row (decimation)"}
     if st.csv is not None and st.csv.dropped:

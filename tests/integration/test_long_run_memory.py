@@ -28,7 +28,8 @@ def test_the_estimate_covers_what_a_run_holds_per_simulated_second():
     assert per_s > 0
     # the run and its hold baseline each hold their tables; the estimate's line must be steeper than both together
     assert R.PEAK_PER_SIM_S_BYTES >= 2 * per_s
-    assert R.peak_memory_bytes(3600, rrd=True) > R.peak_memory_bytes(3600, rrd=False) > R.peak_memory_bytes(60, False)
+    assert R.peak_memory_bytes(600, rrd=True) > R.peak_memory_bytes(600, rrd=False) > R.peak_memory_bytes(60, False)
+    assert R.peak_memory_bytes(3600, rrd=False) == R.peak_memory_bytes(1e5, rrd=False)    # streamed: a constant
 
 
 def _peak_traced_bytes(duration_s: float) -> int:

@@ -70,7 +70,8 @@ class Streaming:
 
     def __post_init__(self) -> None:
         if not (isinstance(self.segment_ticks, (int, np.integer)) and self.segment_ticks >= 1):
-            raise ValueError(f"Streaming.segment_ticks = {self.segment_ticks!r} is not allowed; expected an integer >= 1")
+            raise ValueError(f"Streaming.segment_ticks = {self.segment_ticks!r} is not allowed; expected an integer "
+                             ">= 1")
         if len(self.max_rows) != 3 or any(not (isinstance(m, (int, np.integer)) and m >= 1) for m in self.max_rows):
             raise ValueError(f"Streaming.max_rows = {self.max_rows!r} is not allowed; expected 3 integers >= 1")
 
