@@ -86,6 +86,21 @@ _STEP_METRICS = (("amplitude_ratio", "amplitude ratio", ""), ("phase_lag_deg", "
                  ("settling_time_s", "settling time 2 %", " s"))
 
 
+def _calibration_s(m: dict[str, Any]) -> tuple[float, float] | None:
+    """(end of the controller's power-on calibration on the run's clock [s], the still base before the scenario
+    [s]) from ``metrics["calibration"]`` (twin/run.py: the controller's calibration_report() and ``still_s``), or
+    None when the run had no calibration phase."""
+    cal = m.get("calibration")
+    if not isinstance(cal, dict):
+        return None
+    def seconds(key):
+        v = cal.get(key)
+        return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) else 0.0
+    end_s = seconds("sweep_end_s") or seconds("duration_s")
+    still_s = seconds("still_s")
+    return (end_s, still_s) if max(end_s, still_s) > 0.0 else None
+
+
 def _summary(m: dict[str, Any], end_to_end_s: float | None = None) -> str:
     def f(x, unit="", nd=3):
         return "-" if x is None else f"{x:.{nd}f}{unit}"
@@ -93,21 +108,26 @@ def _summary(m: dict[str, Any], end_to_end_s: float | None = None) -> str:
     jit = m.get("los_jitter_deg") or {}
     img = m.get("image_motion_px") or {}
     rtf = f(m["realtime_factor"], "x", 1) + " (the stabilized run's simulation alone"
+    cal = _calibration_s(m)
+    simulated_s = m["duration_s"] + (cal[1] if cal is not None else 0.0)   # the still phase is simulated too
     if end_to_end_s:
-        rtf += f"; {m['duration_s'] / end_to_end_s:.1f}x end to end: hold baseline, plots and recording included)"
+        rtf += f"; {simulated_s / end_to_end_s:.1f}x end to end: hold baseline, plots and recording included)"
     else:
         rtf += ")"
     rows = [("scenario", m["scenario"]), ("controller", m["controller"]),
             ("seed", str(m["seed"]) + (f" (the base's random sources: [base] seed = {m['base_seed']})"
                                        if m.get("base_seed") not in (None, m["seed"]) else "")),
             ("duration", f(m["duration_s"], " s", 1)), ("real-time factor", rtf)]
+    if cal is not None and cal[1] > 0.0:       # the still phase ran before the scenario, on the run's clock
+        rows[3] = ("duration", f"{f(m['duration_s'], ' s', 1)} (after {cal[1]:g} s of still base for the power-on "
+                               f"calibration: the run's clock ends at {m['duration_s'] + cal[1]:g} s)")
     if not los:
         why = next((w for w in m.get("warnings") or () if w.startswith("no statistics")), "no statistics")
         rows.append(("statistics", why))
         rows.append(("LOS error rms / p95 / max", "none (no statistics window, above)"))
         w = max(len(r[0]) for r in rows)
         return "\n".join(f"  {k:<{w}}  {v}" for k, v in rows)
-    rows.append(("statistics window", f"t >= {m['transient_s']:g} s (start-up excluded)"))
+    rows.append(("statistics window", f"t >= {m['transient_s']:g} s ({_excluded_text(m, cal)})"))
     rows += [("LOS error rms / p95 / max", f"{f(los.get('rms'))} / {f(los.get('p95'))} / {f(los.get('max'))} deg"),
              ("LOS jitter rms / p95", f"{f(jit.get('rms'))} / {f(jit.get('p95'))} deg (the error minus its mean)"),
              ("roll error rms / max", f"{f(roll.get('rms'))} / {f(roll.get('max'))} deg")]
@@ -139,6 +159,19 @@ def _summary(m: dict[str, Any], end_to_end_s: float | None = None) -> str:
         rows.append(("estimation error roll/pitch/yaw", f"{f(est.get('roll'))} / {f(est.get('pitch'))} / {f(est.get('yaw'))} deg"))
     w = max(len(r[0]) for r in rows)
     return "\n".join(f"  {k:<{w}}  {v}" for k, v in rows)
+
+
+def _excluded_text(m: dict[str, Any], cal: tuple[float, float] | None) -> str:
+    """What the samples before the statistics window are: the power-on calibration, then start-up."""
+    if cal is None or cal[0] <= 0.0:
+        return "start-up excluded"
+    end_s, still_s = cal
+    who = f"{m['controller']}'s " if m.get("controller") else ""
+    where = ("on a still base" if still_s >= end_s else
+             f"the base still for the first {still_s:g} s" if still_s > 0.0 else "on the moving base")
+    rest = m["transient_s"] - end_s
+    return (f"0-{end_s:g} s: {who}power-on calibration sweep, {where}, not stabilizing"
+            + (f"; then {rest:g} s of start-up excluded" if rest > 0.0 else ""))
 
 
 def _parse_seeds(text: str) -> list[int]:

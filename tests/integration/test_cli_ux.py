@@ -200,3 +200,59 @@ def test_the_3d_view_is_framed_on_the_camera_and_follows_it(tmp_path):
     deck = r.fine["base_pos_world_m"][0]
     v = deck - pos
     assert math.degrees(math.acos(np.dot(v, look) / np.linalg.norm(v))) > 30.0
+
+
+# ----------------------------------------------------------------------------------------------- power-on calibration
+@pytest.fixture(scope="module")
+def predictive_run():
+    """predictive on the still scenario for 1 s: its 24.2 s power-on sweep on a still base runs before it."""
+    return run("still", "predictive", duration_s=1.0, seed=0, baseline=False)
+
+
+def _calibration_end_from_diagnostics(r) -> float:
+    """Where the controller's own `calibrating` diagnostic stops being 1: the sweep's end, measured."""
+    t, c = r.ticks["t_s"], r.diagnostics["calibrating"]
+    return float(t[np.flatnonzero(c == 1.0)[-1]])
+
+
+def test_the_summary_says_the_calibration_is_part_of_the_excluded_start(predictive_run):
+    r = predictive_run
+    m, dt = r.metrics, 0.05                        # the controller's 20 Hz tick
+    end_s = _calibration_end_from_diagnostics(r)
+    cal = cli._calibration_s(m)
+    assert cal is not None and cal[0] == pytest.approx(end_s, abs=1.5 * dt) and cal[1] == r.meta["power_on_still_s"]
+    out = cli._summary(m, end_to_end_s=(m["duration_s"] + cal[1]) / 2.0)
+    line = next(x for x in out.splitlines() if "statistics window" in x)
+    assert f"t >= {m['transient_s']:g} s (0-{cal[0]:g} s: predictive's power-on calibration sweep, on a still base" \
+        in line
+    assert f"then {m['transient_s'] - cal[0]:g} s of start-up excluded" in line
+    duration = next(x for x in out.splitlines() if x.strip().startswith("duration"))
+    assert f"after {cal[1]:g} s of still base" in duration and f"ends at {1.0 + cal[1]:g} s" in duration
+    # the end-to-end factor counts the simulated still phase too: (1 + 24.2) s simulated in half that wall time
+    assert "; 2.0x end to end" in out
+
+
+def test_the_plots_shade_the_calibration_where_the_controller_calibrated(predictive_run):
+    from matplotlib.figure import Figure
+    from twin.outputs import plots
+    r = predictive_run
+    ax = Figure().subplots()
+    handles = plots._shade_window(ax, r.meta, r.ticks["t_s"])
+    band = next(h for h in handles if "power-on calibration" in h.get_label())
+    x0, x1 = band.get_x(), band.get_x() + band.get_width()       # axvspan: a Rectangle, data x
+    assert x0 == 0.0 and x1 == pytest.approx(_calibration_end_from_diagnostics(r), abs=0.075)
+    assert f"t < {x1:g} s, base held still" in band.get_label() and "predictive's" in band.get_label()
+    window = next(h for h in handles if "statistics window" in h.get_label())
+    assert f"t >= {r.meta['statistics_from_s']:g} s" in window.get_label()
+
+
+def test_a_run_without_calibration_has_no_calibration_band_or_text():
+    from matplotlib.figure import Figure
+    from twin.outputs import plots
+    meta = {"controller": "thesis", "power_on_still_s": 0.0, "statistics_from_s": 2.0}
+    handles = plots._shade_window(Figure().subplots(), meta, np.linspace(0.0, 4.0, 81))
+    assert [h.get_label() for h in handles] == ["statistics window (t >= 2 s)"]
+    m = {"scenario": "x", "controller": "thesis", "seed": 0, "duration_s": 10.0, "realtime_factor": 20.0,
+         "transient_s": 2.0, "los_error_deg": {"rms": 0.1, "p95": 0.2, "max": 0.3}}
+    out = cli._summary(m, end_to_end_s=2.0)
+    assert "t >= 2 s (start-up excluded)" in out and "calibration" not in out and "5.0x end to end" in out

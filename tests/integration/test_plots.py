@@ -75,3 +75,29 @@ def test_true_joint_angles_at_the_truth_rate_closed_form():
     p, q = joint_angles_from_fine(fine)
     np.testing.assert_allclose(p, pan, atol=1e-9)
     np.testing.assert_allclose(q, tilt, atol=1e-9)
+
+
+@pytest.mark.parametrize("meta, end_s, still_s, where", [
+    ({"power_on_still_s": 1.5}, 1.5, 1.5, "base held still"),
+    # [calibration] still_s shorter than the sweep: the run states the sweep's end, the base moves from still_s on
+    ({"power_on_still_s": 0.5, "calibration_s": 2.0}, 2.0, 0.5, "base still until 0.5 s, then moving"),
+    ({"power_on_still_s": 0.0, "calibration_s": 2.0}, 2.0, 0.0, "on the moving base"),
+])
+def test_the_calibration_band_spans_the_phase_the_meta_states(tmp_path, meta, end_s, still_s, where):
+    from matplotlib.figure import Figure
+    from twin.outputs.plots import _shade_window, calibration_phase
+    ticks, fine, imu, base_meta = synthetic_run()
+    meta = {**base_meta, "statistics_from_s": 3.0, **meta}
+    assert calibration_phase(meta) == (end_s, still_s)
+    band = _shade_window(Figure().subplots(), meta, ticks["t_s"])[0]
+    assert (band.get_x(), band.get_x() + band.get_width()) == (0.0, end_s)     # axvspan: a Rectangle, data x
+    assert f"fake's power-on calibration\n(t < {end_s:g} s, {where}; not stabilizing)" == band.get_label()
+    paths = write_plots(ticks, fine, imu, meta, tmp_path)           # and the figures still draw
+    assert all(p.stat().st_size >= MIN_BYTES for p in paths)
+
+
+def test_no_calibration_phase_without_a_positive_finite_still_phase():
+    from twin.outputs.plots import calibration_phase
+    for meta in ({}, {"power_on_still_s": 0.0}, {"power_on_still_s": float("nan")}, {"power_on_still_s": None},
+                 {"power_on_still_s": True}):
+        assert calibration_phase(meta) is None, meta

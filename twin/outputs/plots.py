@@ -3,7 +3,9 @@
 Degrees (and deg/s) only here, at the output edge; the tables stay SI (data contract of GitHub issue 4).
 
 What each figure shows beyond its curves: the statistics window (the samples ``metrics.json`` is computed over,
-``meta["statistics_from_s"]`` on) shaded; the tilt stops (``meta["tilt_range_rad"]``) on the tilt axis; the controller
+``meta["statistics_from_s"]`` on) shaded; a controller's power-on calibration (``predictive``'s joint sweep,
+controllers/calibration/) shaded and labelled from 0 to its end: ``meta["calibration_s"]`` when the run states it, else
+the still phase before the scenario, ``meta["power_on_still_s"]`` (twin/run.py StillFirst); the tilt stops (``meta["tilt_range_rad"]``) on the tilt axis; the controller
 ticks where steps were lost (``<axis>_lost_steps`` grew) as red marks; on the LOS plot the held-still baseline
 (``baseline_fine``, the camera held from the desired axis); the true joint angles at the 200 Hz truth rate (from the
 recorded body orientations), the reference and encoder as the 20 Hz zero-order holds they are. Legends sit beside
@@ -11,6 +13,7 @@ the axes, never on the data. ``estimation.png`` is written only when the control
 """
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -25,7 +28,7 @@ from twin.evaluation.metrics import los_error_rad, roll_error_rad
 _DPI = 110
 _COLORS = {"ref": "tab:green", "encoder": "tab:blue", "true": "tab:orange", "cmd": "tab:gray",
            "est": "tab:red", "truth": "black", "hold": "tab:gray", "window": "gold", "lost": "tab:red",
-           "limit": "tab:brown"}
+           "limit": "tab:brown", "calibration": "0.45"}
 _XYZ_COLORS = ("tab:red", "tab:green", "tab:blue")
 _FLIP = np.array([1.0, -1.0, -1.0])   # MuJoCo's FLU body axes <-> FRD (twin/plant/frames.py)
 
@@ -67,12 +70,48 @@ def _legend(ax, handles=None, offset: float = 1.01, **kw) -> None:
                   **kw)
 
 
+def calibration_phase(meta: Mapping[str, Any]) -> tuple[float, float] | None:
+    """(end of the power-on calibration [s], how much of it had the base held still [s]) on the run's clock, or None when
+    the run had none. The calibration ends at ``meta["calibration_s"]`` when the run states it (a scenario's
+    ``[calibration] still_s`` shorter than the sweep lets it run on into the moving base), else with the still phase
+    ``meta["power_on_still_s"]`` (a still base for as long as the controller asked, before the scenario)."""
+    def seconds(key: str) -> float:
+        v = meta.get(key)
+        return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0 else 0.0
+    still_s = seconds("power_on_still_s")
+    end_s = seconds("calibration_s") if "calibration_s" in meta else still_s
+    return (end_s, min(still_s, end_s)) if end_s > 0.0 else None
+
+
+def _calibration_label(meta: Mapping[str, Any], end_s: float, still_s: float) -> str:
+    who = f"{meta['controller']}'s " if meta.get("controller") else ""
+    if still_s >= end_s:
+        where = "base held still"
+    elif still_s > 0.0:
+        where = f"base still until {still_s:g} s, then moving"
+    else:
+        where = "on the moving base"
+    return f"{who}power-on calibration\n(t < {end_s:g} s, {where}; not stabilizing)"
+
+
 def _shade_window(ax, meta: Mapping[str, Any], t: np.ndarray | None) -> list:
-    """The statistics window [statistics_from_s, end of run] as a light band; its handle for the legend."""
-    t0 = meta.get("statistics_from_s")
-    if t0 is None or t is None or not t.size or not np.isfinite(t).any():
+    """The power-on calibration [0, its end] (calibration_phase) and the statistics window [statistics_from_s, end
+    of run] as light bands; their handles for the legend."""
+    if t is None or not t.size or not np.isfinite(t).any():
         return []
-    t_end = float(np.nanmax(t))
+    handles = []
+    cal = calibration_phase(meta)
+    if cal is not None:
+        end_s, still_s = cal
+        handles.append(ax.axvspan(0.0, end_s, color=_COLORS["calibration"], alpha=0.12, lw=0, hatch="//",
+                                  label=_calibration_label(meta, end_s, still_s)))
+    t0 = meta.get("statistics_from_s")
+    if t0 is None:
+        return handles
+    return handles + _statistics_band(ax, float(t0), float(np.nanmax(t)))
+
+
+def _statistics_band(ax, t0: float, t_end: float) -> list:
     if t0 >= t_end:
         return [ax.axvspan(0.0, 0.0, color=_COLORS["window"], alpha=0.0,
                            label=f"no statistics window (opens at {t0:g} s)")]
@@ -172,7 +211,7 @@ def _plot_tracking(ticks: Mapping[str, Any], fine: Mapping[str, Any], meta: Mapp
             lines += ax2.plot(t, np.degrees(cmd), ":", color=_COLORS["cmd"], lw=1.0, label="velocity command",
                               drawstyle="steps-post")
             ax2.set_ylabel(f"{axis} command [deg/s]", color=_COLORS["cmd"])
-        _legend(ax, lines, offset=1.07)
+        _legend(ax, lines, offset=1.10)   # right of the command axis's ticks and label
     return _save(fig, path)
 
 
