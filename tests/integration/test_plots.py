@@ -82,6 +82,8 @@ def test_true_joint_angles_at_the_truth_rate_closed_form():
     # [calibration] still_s shorter than the sweep: the run states the sweep's end, the base moves from still_s on
     ({"power_on_still_s": 0.5, "calibration_s": 2.0}, 2.0, 0.5, "base still until 0.5 s, then moving"),
     ({"power_on_still_s": 0.0, "calibration_s": 2.0}, 2.0, 0.0, "on the moving base"),
+    # a still phase longer than the sweep: the band ends with the sweep (the rest is stabilizing on a still base)
+    ({"power_on_still_s": 3.0, "calibration_s": 2.0}, 2.0, 2.0, "base held still"),
 ])
 def test_the_calibration_band_spans_the_phase_the_meta_states(tmp_path, meta, end_s, still_s, where):
     from matplotlib.figure import Figure
