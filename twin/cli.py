@@ -468,40 +468,66 @@ def cmd_identify(a: argparse.Namespace) -> int:
     return 0
 
 
-class _Heartbeat:
-    """Elapsed time on stderr (a tty only) while a long call without its own progress runs."""
+class _StageProgress:
+    """A tqdm bar on stderr per stage of a long call (``progress(stage, done, total, unit)``, e.g.
+    twin/thesis/reproduce.py): the stage's name, done / total in its unit, elapsed time and the ETA (tqdm's, from
+    the stage's rate so far), redrawn every second so that the elapsed time moves while a long run computes. Off
+    with --quiet or when stderr is not a terminal (the CLI's rule for every bar)."""
 
-    def __init__(self, desc: str, quiet: bool = False):
-        from tqdm import tqdm
+    def __init__(self, desc: str, quiet: bool = False, stages: tuple[str, ...] = ()):
         import threading
-        self.bar = tqdm(total=None, desc=desc, bar_format="{desc}: {elapsed} elapsed", leave=False,
-                        disable=quiet or not sys.stderr.isatty())
+        self.desc, self.stages, self.bar, self.stage = desc, stages, None, None
+        self.disabled = quiet or not sys.stderr.isatty()
+        self.lock = threading.Lock()
         self.stop = threading.Event()
         self.thread = threading.Thread(target=self._beat, daemon=True)
 
     def _beat(self):
         while not self.stop.wait(1.0):
-            self.bar.refresh()
+            with self.lock:
+                if self.bar is not None:
+                    self.bar.refresh()
+
+    def __call__(self, stage: str, done: float, total: float, unit: str) -> None:
+        from tqdm import tqdm
+        if self.disabled:
+            return
+        with self.lock:
+            if stage != self.stage:
+                if self.bar is not None:
+                    self.bar.close()
+                k = f" {self.stages.index(stage) + 1}/{len(self.stages)}" if stage in self.stages else ""
+                self.stage = stage
+                self.bar = tqdm(total=total, desc=f"{self.desc}{k}: {stage}", unit=unit, leave=False,
+                                bar_format="{desc}: {percentage:3.0f}%|{bar:20}| {n:.0f}/{total:.0f} {unit} "
+                                           "[{elapsed} elapsed, ETA {remaining}]")
+            self.bar.total = total
+            self.bar.n = done
+            self.bar.refresh()      # now, not at tqdm's next redraw: a stage's steps are seconds to minutes apart
 
     def __enter__(self):
-        self.thread.start()
+        if not self.disabled:
+            self.thread.start()
         return self
 
     def __exit__(self, *exc):
         self.stop.set()
-        self.thread.join()
-        self.bar.close()
+        if self.thread.is_alive():
+            self.thread.join()
+        with self.lock:
+            if self.bar is not None:
+                self.bar.close()
         return False
 
 
 def cmd_reproduce(a: argparse.Namespace) -> int:
-    from twin.thesis.reproduce import reproduce
+    from twin.thesis.reproduce import STAGES, reproduce
     out = Path(a.out) if a.out else Path("runs") / f"reproduce-{time.strftime('%Y%m%d-%H%M%S')}"
     _check_out_dir("--out" if a.out else "the default output folder", out)
     print(f"ptz-twin reproduce: the thesis' experiments on the twin ({'quick' if a.quick else 'full'} runs; "
           f"the full set takes several minutes on 2 cores) -> {out}/", file=sys.stderr)
-    with _Heartbeat("reproduce", a.quiet):
-        path = reproduce(out, quick=a.quick)
+    with _StageProgress("reproduce", a.quiet, STAGES) as progress:
+        path = reproduce(out, quick=a.quick, progress=progress)
     print(f"report: {path}")
     return 0
 
@@ -651,7 +677,7 @@ def build_parser() -> argparse.ArgumentParser:
     q = sub.add_parser("reproduce", help="run the thesis' experiments and write a side-by-side report")
     q.add_argument("--out", help="output folder (default runs/reproduce-<time>/)")
     q.add_argument("--quick", action="store_true", help="shorter runs (for tests)")
-    q.add_argument("--quiet", action="store_true", help="no elapsed-time line")
+    q.add_argument("--quiet", action="store_true", help="no progress bar")
     q.set_defaults(func=cmd_reproduce)
     for name, help_, func in (("sweep", "scenarios x controllers x parameter grid x seeds from a spec (docs/sweeps.md)",
                                 cmd_sweep),

@@ -256,3 +256,61 @@ def test_a_run_without_calibration_has_no_calibration_band_or_text():
          "transient_s": 2.0, "los_error_deg": {"rms": 0.1, "p95": 0.2, "max": 0.3}}
     out = cli._summary(m, end_to_end_s=2.0)
     assert "t >= 2 s (start-up excluded)" in out and "calibration" not in out and "5.0x end to end" in out
+
+
+# ----------------------------------------------------------------------------------------------- reproduce progress
+@pytest.mark.parametrize("workers", [1, 2])
+def test_run_jobs_reports_each_finished_job_and_its_simulated_seconds(workers):
+    """The callback counts jobs and simulated seconds up to the totals (what the ETA is computed from), once at 0
+    and once per job; the results are the same as without it (keyed, not ordered by completion)."""
+    from twin.thesis.jobs import Job, run_jobs
+    jobs = [Job("a", "step-pan-5", 0.3, "pid-joint"), Job("b", "step-pan-5", 0.6, "pid-joint"),
+            Job("c", "step-pan-5", 0.45, "pid-joint", seed=1)]
+    calls = []
+    got = run_jobs(jobs, workers, progress=lambda *c: calls.append(c))
+    assert [c[0] for c in calls] == [0, 1, 2, 3] and {c[1] for c in calls} == {3}
+    assert all(c[3] == pytest.approx(1.35) for c in calls) and calls[-1][2] == pytest.approx(1.35)
+    done_s = [c[2] for c in calls]
+    assert done_s == sorted(done_s) and sorted(np.diff(done_s)) == pytest.approx([0.3, 0.45, 0.6])
+    plain = run_jobs(jobs, 1)
+    assert set(got) == set(plain) == {"a", "b", "c"}
+    for k in plain:
+        assert got[k]["metrics"] == plain[k]["metrics"]
+
+
+class _Tty:
+    """A stderr that says it is a terminal and keeps what is written."""
+
+    def __init__(self):
+        self.text = ""
+
+    def write(self, s):
+        self.text += s
+        return len(s)
+
+    def flush(self):
+        pass
+
+    def isatty(self):
+        return True
+
+
+def test_the_reproduce_bar_names_the_stage_and_shows_an_eta(monkeypatch):
+    tty = _Tty()
+    monkeypatch.setattr("sys.stderr", tty)
+    stages = ("twin runs", "identification")
+    with cli._StageProgress("reproduce", False, stages) as bar:
+        bar("twin runs", 0.0, 100.0, "sim s")
+        bar("twin runs", 40.0, 100.0, "sim s")
+        bar("identification", 1, 3, "step")
+    assert "reproduce 1/2: twin runs:" in tty.text and "40/100 sim s" in tty.text and "ETA" in tty.text
+    assert "reproduce 2/2: identification:" in tty.text and "1/3 step" in tty.text
+    quiet, not_tty = _Tty(), _Tty()
+    monkeypatch.setattr("sys.stderr", quiet)
+    with cli._StageProgress("reproduce", True, stages) as bar:         # --quiet
+        bar("twin runs", 40.0, 100.0, "sim s")
+    not_tty.isatty = lambda: False
+    monkeypatch.setattr("sys.stderr", not_tty)
+    with cli._StageProgress("reproduce", False, stages) as bar:        # a pipe or a file
+        bar("twin runs", 40.0, 100.0, "sim s")
+    assert quiet.text == not_tty.text == ""

@@ -10,9 +10,9 @@ from __future__ import annotations
 import math
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -70,20 +70,47 @@ def default_workers() -> int:
     return max(1, min(2, os.cpu_count() or 1))
 
 
-def run_jobs(jobs: list[Job], workers: int | None = None) -> dict[str, dict[str, Any]]:
-    """All jobs, keyed by ``Job.key`` (duplicates are an error). Longest first for load balance."""
+#: ``progress(runs_done, runs_total, simulated_done_s, simulated_total_s)``: called by :func:`run_jobs` in the
+#: calling process once before the first job finishes (0 done) and after each job (completion order).
+JobProgress = Callable[[int, int, float, float], None]
+
+
+def run_jobs(jobs: list[Job], workers: int | None = None,
+             progress: JobProgress | None = None) -> dict[str, dict[str, Any]]:
+    """All jobs, keyed by ``Job.key`` (duplicates are an error). Longest first for load balance.
+
+    ``progress`` (:data:`JobProgress`) counts the finished jobs and their simulated seconds (``Job.duration_s``,
+    the measure of the work: a run's wall time is about proportional to it), so that a caller can show an ETA.
+    The results do not depend on it or on the completion order."""
     keys = [j.key for j in jobs]
     if len(set(keys)) != len(keys):
         dup = sorted({k for k in keys if keys.count(k) > 1})
         raise ValueError(f"duplicate job keys: {', '.join(dup)}")
     order = sorted(jobs, key=lambda j: -j.duration_s)
+    total_s = float(sum(j.duration_s for j in order))
+    done = {"n": 0, "s": 0.0}
+
+    def finished(job: Job) -> None:
+        done["n"] += 1
+        done["s"] += job.duration_s
+        if progress is not None:
+            progress(done["n"], len(order), done["s"], total_s)
+    if progress is not None:
+        progress(0, len(order), 0.0, total_s)
     n = workers if workers is not None else default_workers()
+    by_key: dict[str, dict[str, Any]] = {}
     if n <= 1 or len(order) <= 1:
-        results = [run_job(j) for j in order]
+        for j in order:
+            by_key[j.key] = run_job(j)
+            finished(j)
     else:
         with ProcessPoolExecutor(max_workers=n) as ex:
-            results = list(ex.map(run_job, order, chunksize=1))
-    return {j.key: r for j, r in zip(order, results)}
+            futures = {ex.submit(run_job, j): j for j in order}      # submitted longest first
+            for fut in as_completed(futures):
+                j = futures[fut]
+                by_key[j.key] = fut.result()
+                finished(j)
+    return {j.key: by_key[j.key] for j in order}
 
 
 # ----------------------------------------------------------------------------------------------- tick analysis
