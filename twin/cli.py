@@ -86,6 +86,11 @@ _STEP_METRICS = (("amplitude_ratio", "amplitude ratio", ""), ("phase_lag_deg", "
                  ("settling_time_s", "settling time 2 %", " s"))
 
 
+def _and(items) -> str:
+    items = list(items)
+    return ", ".join(items[:-1]) + " and " + items[-1] if len(items) > 1 else "".join(items)
+
+
 def _calibration_s(m: dict[str, Any]) -> tuple[float, float] | None:
     """(end of the controller's power-on calibration on the run's clock [s], the still base before the scenario
     [s]) from ``metrics["calibration"]`` (twin/run.py: the controller's calibration_report() and ``still_s``), or
@@ -101,7 +106,10 @@ def _calibration_s(m: dict[str, Any]) -> tuple[float, float] | None:
     return (end_s, still_s) if max(end_s, still_s) > 0.0 else None
 
 
-def _summary(m: dict[str, Any], end_to_end_s: float | None = None) -> str:
+def _summary(m: dict[str, Any], end_to_end_s: float | None = None,
+             included: tuple[str, ...] = ("hold baseline", "plots", "recording")) -> str:
+    """The run's summary table. ``end_to_end_s``: the wall time of the whole command, which besides the stabilized
+    run's simulation spent time on ``included`` (what this run really did: cmd_run passes it)."""
     def f(x, unit="", nd=3):
         return "-" if x is None else f"{x:.{nd}f}{unit}"
     los, roll = m.get("los_error_deg") or {}, m.get("roll_error_deg") or {}
@@ -111,15 +119,15 @@ def _summary(m: dict[str, Any], end_to_end_s: float | None = None) -> str:
     cal = _calibration_s(m)
     simulated_s = m["duration_s"] + (cal[1] if cal is not None else 0.0)   # the still phase is simulated too
     if end_to_end_s:
-        rtf += f"; {simulated_s / end_to_end_s:.1f}x end to end: hold baseline, plots and recording included)"
+        rtf += f"; {simulated_s / end_to_end_s:.1f}x end to end" + (f": {_and(included)} included)" if included else ")")
     else:
         rtf += ")"
     rows = [("scenario", m["scenario"]), ("controller", m["controller"]),
             ("seed", str(m["seed"]) + (f" (the base's random sources: [base] seed = {m['base_seed']})"
                                        if m.get("base_seed") not in (None, m["seed"]) else "")),
-            ("duration", f(m["duration_s"], " s", 1)), ("real-time factor", rtf)]
+            ("duration", f"{m['duration_s']:g} s"), ("real-time factor", rtf)]
     if cal is not None and cal[1] > 0.0:       # the still phase ran before the scenario, on the run's clock
-        rows[3] = ("duration", f"{f(m['duration_s'], ' s', 1)} (after {cal[1]:g} s of still base for the power-on "
+        rows[3] = ("duration", f"{m['duration_s']:g} s (after {cal[1]:g} s of still base for the power-on "
                                f"calibration: the run's clock ends at {m['duration_s'] + cal[1]:g} s)")
     if not los:
         why = next((w for w in m.get("warnings") or () if w.startswith("no statistics")), "no statistics")
@@ -211,6 +219,11 @@ def _check_run_flags(a: argparse.Namespace) -> list[int] | None:
         raise UserError(f"--video with --camera-fps {a.camera_fps:g}: the video renders at 30 fps; drop --camera-fps")
     if a.video and a.seeds:
         raise UserError("--video with --seeds: a video shows one run; give one --seed")
+    if a.seeds:        # a batch keeps metrics only (aggregate.json, runs.csv): these would be ignored
+        for flag, given in (("--rrd", a.rrd), ("--spawn", a.spawn), ("--camera-fps", a.camera_fps is not None)):
+            if given:
+                raise UserError(f"{flag} with --seeds: a batch writes only aggregate.json and runs.csv, no "
+                                f"recording; give one --seed for {flag}")
     if a.out:
         _check_out_dir("--out", Path(a.out))
     if a.rrd:
@@ -362,7 +375,9 @@ def cmd_run(a: argparse.Namespace) -> int:
     finally:
         wbar.close()
     print(f"ptz-twin run {s.name}  ->  {out}/")
-    print(_summary(r.metrics, time.perf_counter() - t_start))
+    did = (("hold baseline",) if r.baseline_fine is not None or r.hold_fine is not None else ()) + ("plots",) \
+        + (("video",) if "video" in paths else ()) + (("recording",) if "recording" in paths else ())
+    print(_summary(r.metrics, time.perf_counter() - t_start, included=did))
     print(f"reproduce it with:  ptz-twin run {paths['scenario']}")
     if "video" in paths:
         print(f"video: {paths['video']}")
@@ -437,9 +452,10 @@ def _batch(a: argparse.Namespace, s, overrides: dict, out: Path, seeds: list[int
     w = max(map(len, keys)) if keys else 6
     print(f"ptz-twin run {s.name} --seeds {a.seeds} --jobs {jobs}: {len(seeds)} runs in {wall:.1f} s  ->  "
           f"{out}/aggregate.json, {out}/runs.csv (one row per run)")
-    if not keys:
-        print("  no statistics in any run: " + (warnings[0] if warnings else "every metric is empty"))
-    else:
+    if not keys or all(m.get("los_error_deg") is None for m in results):   # the rest (lost steps ...) still shows
+        why = next((w for w in warnings if "no statistics" in w), warnings[0] if warnings else "every metric is empty")
+        print("  no statistics in any run: " + why)
+    if keys:
         print(f"  {'metric':<{w}}  {'median':>12}  {'p95':>12}")
         for k in keys:
             print(f"  {k:<{w}}  {agg[k]['median']:>12.4g}  {agg[k]['p95']:>12.4g}")
@@ -624,20 +640,26 @@ def cmd_faults(a: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="ptz-twin", description=__doc__.splitlines()[0])
+    p = _Parser(prog="ptz-twin", description=__doc__.splitlines()[0].replace("``", ""))
     p.add_argument("--version", action="version", version=f"ptz-twin {_version()}")
     sub = p.add_subparsers(dest="command", required=True)
+    p.subcommands = sub.choices      # name -> its parser (main names the subcommand in an error)
     sub.add_parser("list", help="the scenarios and controllers").set_defaults(func=cmd_list)
     sh = sub.add_parser("show", help="print a scenario's TOML file (a built-in name or a path), to start your own from",
                         description="Print a scenario file verbatim, comments included: "
                         "`ptz-twin show boat > mine.toml`, edit, `ptz-twin run mine.toml`.")
     sh.add_argument("scenario", help="a built-in scenario name (see `ptz-twin list`) or a path to a .toml file")
     sh.set_defaults(func=cmd_show)
-    r = sub.add_parser("run", help="run a scenario (name or path to a .toml file)")
-    r.add_argument("scenario")
+    r = sub.add_parser("run", help="run a scenario (name or path to a .toml file)",
+                       description="Run one scenario (or a batch over seeds) and write metrics.json, "
+                       "scenario.resolved.toml, timeseries.csv, the PNG plots and recording.rrd into --out; prints "
+                       "a summary and the command that reproduces it.")
+    r.add_argument("scenario", help="a built-in scenario name (see `ptz-twin list`) or a .toml file "
+                   "(start from `ptz-twin show boat > mine.toml`)")
     r.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
     r.add_argument("--seed", type=int, help="random seed (default: the scenario's)")
-    r.add_argument("--seeds", help="batch over seeds, e.g. 0-19; writes one aggregate table")
+    r.add_argument("--seeds", help="batch over seeds, e.g. 0-19 or 1,5,7; writes aggregate.json (median and p95 of "
+                   "each metric) and runs.csv (one row per run), no plots or recording")
     r.add_argument("--jobs", type=int, help="parallel processes for --seeds (default: all cores)")
     r.add_argument("--controller", help="controller name (see `ptz-twin list`)")
     r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a parameter, e.g. "
@@ -664,26 +686,36 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--seed", type=int, default=0, help="random seed of the sensors' noise (default 0)")
     i.add_argument("--out", help="output folder (default runs/identify-<axis>-<time>/)")
     i.set_defaults(func=cmd_identify)
-    f = sub.add_parser("faults", help="inject every fault of the catalogue alone; table + faults.json")
+    f = sub.add_parser("faults", help="inject every fault of the catalogue alone; table + faults.json",
+                       description="Run the scenario once fault-free, then once per fault kind with that fault "
+                       "alone (docs/faults.md): peak LOS error, recovery time, lost steps, whether the controller "
+                       "detected it. Prints the table and writes faults.json.")
     f.add_argument("--controller", default="predictive", help="controller name (default predictive)")
     f.add_argument("--scenario", default="boat", help="scenario name or .toml path (default boat)")
-    f.add_argument("--seed", type=int, default=0)
-    f.add_argument("--kinds", help="comma list of fault kinds (default: the whole catalogue)")
+    f.add_argument("--seed", type=int, default=0, help="random seed of every run (default 0)")
+    f.add_argument("--kinds", help="comma list of fault kinds, e.g. imu_stuck,encoder_spike (default: the whole "
+                   "catalogue; docs/faults.md lists it)")
     f.add_argument("--start", type=float, help="fault start [s] (default: 2 s after the still start and fade-in)")
     f.add_argument("--jobs", type=int, default=1, help="parallel processes for the faulted runs (default 1)")
     f.add_argument("--out", help="output folder (default runs/faults-<controller>-<time>/)")
     f.add_argument("--quiet", action="store_true", help="no progress lines")
     f.set_defaults(func=cmd_faults)
-    q = sub.add_parser("reproduce", help="run the thesis' experiments and write a side-by-side report")
+    q = sub.add_parser("reproduce", help="run the thesis' experiments and write a side-by-side report",
+                       description="Run the thesis' identification, closed-loop experiments, reference-generator "
+                       "checks and the tilt study on the twin and write report.md (the thesis' claim, the twin's "
+                       "number and a verdict per row), reproduce.json and the figures. The full set takes several "
+                       "minutes on 2 cores (a progress bar per stage shows the ETA); --quick about a minute.")
     q.add_argument("--out", help="output folder (default runs/reproduce-<time>/)")
-    q.add_argument("--quick", action="store_true", help="shorter runs (for tests)")
+    q.add_argument("--quick", action="store_true", help="shorter runs, the same code (for tests; its numbers are "
+                   "not the report's)")
     q.add_argument("--quiet", action="store_true", help="no progress bar")
     q.set_defaults(func=cmd_reproduce)
     for name, help_, func in (("sweep", "scenarios x controllers x parameter grid x seeds from a spec (docs/sweeps.md)",
                                 cmd_sweep),
                                ("tune", "tune controller parameters with Optuna against a declared cost (docs/sweeps.md)",
                                 cmd_tune)):
-        w = sub.add_parser(name, help=help_)
+        w = sub.add_parser(name, help=help_, description=help_[0].upper() + help_[1:] + "; examples in "
+                           "scenarios/sweeps/.")
         w.add_argument("spec", help="the spec file (.toml), e.g. scenarios/sweeps/sea-states.toml")
         w.add_argument("--jobs", type=int, help="parallel runs (default: all cores; with --ray local: its CPUs)")
         w.add_argument("--ray", metavar="ADDRESS|auto|local", help="run on Ray: local starts it here, auto or "
@@ -697,7 +729,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args, extra = parser.parse_known_args(argv)
+    if extra:      # named by the subcommand's own parser: "(see `ptz-twin show --help`)", not the top level's
+        parser.subcommands.get(args.command, parser).error(f"unrecognized arguments: {' '.join(extra)}")
     import logging
     # dm_control logs "WARNING:absl:Nan, Inf or huge value in QACC" before the twin raises SimulationUnstableError,
     # which the CLI reports as its one line (errors from absl still show)
@@ -706,6 +741,8 @@ def main(argv: list[str] | None = None) -> int:
     from controllers.core.overrides import OverrideError
     from controllers.core.validation import ParameterError
     try:
+        if isinstance(getattr(args, "out", None), str) and not args.out.strip():
+            raise UserError(f"--out {args.out!r}: expected a folder (leave --out out for the default under runs/)")
         status = args.func(args)
         sys.stdout.flush()      # a closed pipe shows here, not at the interpreter's exit
         return status

@@ -45,6 +45,11 @@ CASES = [
     (("--rrd", "x.rrd", "--no-rrd"), "not allowed with argument --rrd"),
     (("--jobs", "two"), "argument --jobs: invalid int value: 'two'"),
     (("--camera-fps", "0"), "--camera-fps 0: expected a frame rate in (0, 60]"),
+    # a batch keeps metrics only: a recording, a viewer or camera frames asked for would be silently dropped
+    (("--seeds", "0-1", "--rrd", "x.rrd"), "--rrd with --seeds: a batch writes only aggregate.json and runs.csv"),
+    (("--seeds", "0-1", "--spawn"), "--spawn with --seeds"),
+    (("--seeds", "0-1", "--camera-fps", "5"), "--camera-fps with --seeds"),
+    (("--out", ""), "--out '': expected a folder"),        # not silently the default folder
 ]
 
 

@@ -314,3 +314,31 @@ def test_the_reproduce_bar_names_the_stage_and_shows_an_eta(monkeypatch):
     with cli._StageProgress("reproduce", False, stages) as bar:        # a pipe or a file
         bar("twin runs", 40.0, 100.0, "sim s")
     assert quiet.text == not_tty.text == ""
+
+
+# ----------------------------------------------------------------------------------------------- a newcomer's tries
+def test_an_extra_argument_points_at_the_subcommands_help(capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.main(["show", "boat", "extra"])
+    err = capsys.readouterr().err.strip()
+    assert e.value.code == cli.EXIT_USAGE
+    assert err == "ptz-twin: error: unrecognized arguments: extra (see `ptz-twin show --help`)"
+
+
+def test_the_end_to_end_factor_names_only_what_the_run_did(tmp_path, capsys):
+    """A joint experiment has no hold baseline, and --no-rrd writes no recording: the line must not claim them."""
+    assert cli.main(["run", "step-pan-5", "--duration", "0.4", "--no-rrd", "--quiet", "--out", str(tmp_path)]) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines() if "real-time factor" in x)
+    assert line.endswith("x end to end: plots included)"), line
+    assert not (tmp_path / "recording.rrd").exists()
+    assert "1.0x end to end: a and b included)" in cli._summary(
+        {"scenario": "x", "controller": "c", "seed": 0, "duration_s": 1.0, "realtime_factor": 2.0,
+         "los_error_deg": None}, 1.0, included=("a", "b"))
+
+
+def test_a_batch_without_statistics_says_so_above_its_table(tmp_path, capsys):
+    assert cli.main(["run", "boat", "--seeds", "0,1", "--duration", "0.3", "--jobs", "1", "--quiet",
+                     "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "no statistics in any run: seed 0: no statistics: the run ends at 0.3 s" in out
+    assert "los_error_deg" not in out                    # no empty LOS rows pretending to be results
