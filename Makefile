@@ -24,7 +24,7 @@ test-fast: $(BIN)/.installed   # unit + integration tiers (no slow regression ti
 mutants: $(BIN)/.installed   # curated mutation check (slow, not in `make test`): docs/mutants.md
 	CI=$${CI:-1} $(BIN)/python tests/mutation/mutants.py $(MUTANTS_ARGS)
 
-check-viewer: $(BIN)/.installed   # by hand when the recording changes: rerun's web viewer in headless Chromium (apt-get install chromium)
+check-viewer: $(BIN)/.installed   # by hand when the recording changes (docs/viewer.md): rerun's web viewer in headless Chromium (apt-get install chromium), ~2-3 min
 	$(BIN)/python tests/viewer/check_viewer.py $(CHECK_VIEWER_ARGS)
 
 bench: $(BIN)/.installed
