@@ -119,7 +119,8 @@ def _summary(m: dict[str, Any], end_to_end_s: float | None = None,
     cal = _calibration_s(m)
     simulated_s = m["duration_s"] + (cal[1] if cal is not None else 0.0)   # the still phase is simulated too
     if end_to_end_s:
-        rtf += f"; {simulated_s / end_to_end_s:.1f}x end to end" + (f": {_and(included)} included)" if included else ")")
+        rtf += f"; {simulated_s / end_to_end_s:.1f}x end to end" + (f": {_and(included)} included)" if included
+                                                                     else ")")
     else:
         rtf += ")"
     rows = [("scenario", m["scenario"]), ("controller", m["controller"]),

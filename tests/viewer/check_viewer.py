@@ -229,7 +229,7 @@ def main(argv: list[str] | None = None) -> int:
         print("check-viewer: no rerun on PATH or beside this Python (pip install rerun-sdk)", file=sys.stderr)
         return 2
     try:
-        import websockets  # noqa: F401
+        import websockets  # noqa: F401  (only whether it is there)
     except ImportError:
         print("check-viewer: the Python package websockets is missing (pip install websockets)", file=sys.stderr)
         return 2

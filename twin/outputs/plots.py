@@ -5,11 +5,11 @@ Degrees (and deg/s) only here, at the output edge; the tables stay SI (data cont
 What each figure shows beyond its curves: the statistics window (the samples ``metrics.json`` is computed over,
 ``meta["statistics_from_s"]`` on) shaded; a controller's power-on calibration (``predictive``'s joint sweep,
 controllers/calibration/) shaded and labelled from 0 to its end: ``meta["calibration_s"]`` when the run states it, else
-the still phase before the scenario, ``meta["power_on_still_s"]`` (twin/run.py StillFirst); the tilt stops (``meta["tilt_range_rad"]``) on the tilt axis; the controller
-ticks where steps were lost (``<axis>_lost_steps`` grew) as red marks; on the LOS plot the held-still baseline
-(``baseline_fine``, the camera held from the desired axis); the true joint angles at the 200 Hz truth rate (from the
-recorded body orientations), the reference and encoder as the 20 Hz zero-order holds they are. Legends sit beside
-the axes, never on the data. ``estimation.png`` is written only when the controller exposes an estimate.
+the still phase before the scenario, ``meta["power_on_still_s"]`` (twin/run.py StillFirst); the tilt stops
+(``meta["tilt_range_rad"]``) on the tilt axis; the controller ticks where steps were lost (``<axis>_lost_steps``
+grew) as red marks; on the LOS plot the held-still baseline (``baseline_fine``, the camera held from the desired
+axis); the true joint angles at the 200 Hz truth rate (from the recorded body orientations), the reference and
+encoder as the 20 Hz zero-order holds they are. Legends sit beside the axes, never on the data. ``estimation.png`` is written only when the controller exposes an estimate.
 """
 from __future__ import annotations
 
@@ -71,13 +71,14 @@ def _legend(ax, handles=None, offset: float = 1.01, **kw) -> None:
 
 
 def calibration_phase(meta: Mapping[str, Any]) -> tuple[float, float] | None:
-    """(end of the power-on calibration [s], how much of it had the base held still [s]) on the run's clock, or None when
-    the run had none. The calibration ends at ``meta["calibration_s"]`` when the run states it (a scenario's
+    """(end of the power-on calibration [s], how much of it had the base held still [s]) on the run's clock, or None
+    when the run had none. The calibration ends at ``meta["calibration_s"]`` when the run states it (a scenario's
     ``[calibration] still_s`` shorter than the sweep lets it run on into the moving base), else with the still phase
     ``meta["power_on_still_s"]`` (a still base for as long as the controller asked, before the scenario)."""
     def seconds(key: str) -> float:
         v = meta.get(key)
-        return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0 else 0.0
+        ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0
+        return float(v) if ok else 0.0
     still_s = seconds("power_on_still_s")
     end_s = seconds("calibration_s") if "calibration_s" in meta else still_s
     return (end_s, min(still_s, end_s)) if end_s > 0.0 else None
