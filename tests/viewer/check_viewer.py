@@ -228,9 +228,8 @@ def main(argv: list[str] | None = None) -> int:
     if not Path(rerun).is_file():
         print("check-viewer: no rerun on PATH or beside this Python (pip install rerun-sdk)", file=sys.stderr)
         return 2
-    try:
-        import websockets  # noqa: F401  (only whether it is there)
-    except ImportError:
+    import importlib.util
+    if importlib.util.find_spec("websockets") is None:
         print("check-viewer: the Python package websockets is missing (pip install websockets)", file=sys.stderr)
         return 2
     out = Path(a.out)
