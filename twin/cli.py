@@ -86,28 +86,57 @@ _STEP_METRICS = (("amplitude_ratio", "amplitude ratio", ""), ("phase_lag_deg", "
                  ("settling_time_s", "settling time 2 %", " s"))
 
 
-def _summary(m: dict[str, Any], end_to_end_s: float | None = None) -> str:
+def _and(items) -> str:
+    items = list(items)
+    return ", ".join(items[:-1]) + " and " + items[-1] if len(items) > 1 else "".join(items)
+
+
+def _calibration_s(m: dict[str, Any]) -> tuple[float, float] | None:
+    """(end of the controller's power-on calibration on the run's clock [s], the still base before the scenario
+    [s]) from ``metrics["calibration"]`` (twin/run.py: the controller's calibration_report() and ``still_s``), or
+    None when the run had no calibration phase."""
+    cal = m.get("calibration")
+    if not isinstance(cal, dict):
+        return None
+    def seconds(key):
+        v = cal.get(key)
+        return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) else 0.0
+    end_s = seconds("sweep_end_s") or seconds("duration_s")
+    still_s = seconds("still_s")
+    return (end_s, still_s) if max(end_s, still_s) > 0.0 else None
+
+
+def _summary(m: dict[str, Any], end_to_end_s: float | None = None,
+             included: tuple[str, ...] = ("hold baseline", "plots", "recording")) -> str:
+    """The run's summary table. ``end_to_end_s``: the wall time of the whole command, which besides the stabilized
+    run's simulation spent time on ``included`` (what this run really did: cmd_run passes it)."""
     def f(x, unit="", nd=3):
         return "-" if x is None else f"{x:.{nd}f}{unit}"
     los, roll = m.get("los_error_deg") or {}, m.get("roll_error_deg") or {}
     jit = m.get("los_jitter_deg") or {}
     img = m.get("image_motion_px") or {}
     rtf = f(m["realtime_factor"], "x", 1) + " (the stabilized run's simulation alone"
+    cal = _calibration_s(m)
+    simulated_s = m["duration_s"] + (cal[1] if cal is not None else 0.0)   # the still phase is simulated too
     if end_to_end_s:
-        rtf += f"; {m['duration_s'] / end_to_end_s:.1f}x end to end: hold baseline, plots and recording included)"
+        rtf += f"; {simulated_s / end_to_end_s:.1f}x end to end" + (f": {_and(included)} included)" if included
+                                                                     else ")")
     else:
         rtf += ")"
     rows = [("scenario", m["scenario"]), ("controller", m["controller"]),
             ("seed", str(m["seed"]) + (f" (the base's random sources: [base] seed = {m['base_seed']})"
                                        if m.get("base_seed") not in (None, m["seed"]) else "")),
-            ("duration", f(m["duration_s"], " s", 1)), ("real-time factor", rtf)]
+            ("duration", f"{m['duration_s']:g} s"), ("real-time factor", rtf)]
+    if cal is not None and cal[1] > 0.0:       # the still phase ran before the scenario, on the run's clock
+        rows[3] = ("duration", f"{m['duration_s']:g} s (after {cal[1]:g} s of still base for the power-on "
+                               f"calibration: the run's clock ends at {m['duration_s'] + cal[1]:g} s)")
     if not los:
         why = next((w for w in m.get("warnings") or () if w.startswith("no statistics")), "no statistics")
         rows.append(("statistics", why))
         rows.append(("LOS error rms / p95 / max", "none (no statistics window, above)"))
         w = max(len(r[0]) for r in rows)
         return "\n".join(f"  {k:<{w}}  {v}" for k, v in rows)
-    rows.append(("statistics window", f"t >= {m['transient_s']:g} s (start-up excluded)"))
+    rows.append(("statistics window", f"t >= {m['transient_s']:g} s ({_excluded_text(m, cal)})"))
     rows += [("LOS error rms / p95 / max", f"{f(los.get('rms'))} / {f(los.get('p95'))} / {f(los.get('max'))} deg"),
              ("LOS jitter rms / p95", f"{f(jit.get('rms'))} / {f(jit.get('p95'))} deg (the error minus its mean)"),
              ("roll error rms / max", f"{f(roll.get('rms'))} / {f(roll.get('max'))} deg")]
@@ -139,6 +168,19 @@ def _summary(m: dict[str, Any], end_to_end_s: float | None = None) -> str:
         rows.append(("estimation error roll/pitch/yaw", f"{f(est.get('roll'))} / {f(est.get('pitch'))} / {f(est.get('yaw'))} deg"))
     w = max(len(r[0]) for r in rows)
     return "\n".join(f"  {k:<{w}}  {v}" for k, v in rows)
+
+
+def _excluded_text(m: dict[str, Any], cal: tuple[float, float] | None) -> str:
+    """What the samples before the statistics window are: the power-on calibration, then start-up."""
+    if cal is None or cal[0] <= 0.0:
+        return "start-up excluded"
+    end_s, still_s = cal
+    who = f"{m['controller']}'s " if m.get("controller") else ""
+    where = ("on a still base" if still_s >= end_s else
+             f"the base still for the first {still_s:g} s" if still_s > 0.0 else "on the moving base")
+    rest = m["transient_s"] - end_s
+    return (f"0-{end_s:g} s: {who}power-on calibration sweep, {where}, not stabilizing"
+            + (f"; then {rest:g} s of start-up excluded" if rest > 0.0 else ""))
 
 
 def _parse_seeds(text: str) -> list[int]:
@@ -178,6 +220,11 @@ def _check_run_flags(a: argparse.Namespace) -> list[int] | None:
         raise UserError(f"--video with --camera-fps {a.camera_fps:g}: the video renders at 30 fps; drop --camera-fps")
     if a.video and a.seeds:
         raise UserError("--video with --seeds: a video shows one run; give one --seed")
+    if a.seeds:        # a batch keeps metrics only (aggregate.json, runs.csv): these would be ignored
+        for flag, given in (("--rrd", a.rrd), ("--spawn", a.spawn), ("--camera-fps", a.camera_fps is not None)):
+            if given:
+                raise UserError(f"{flag} with --seeds: a batch writes only aggregate.json and runs.csv, no "
+                                f"recording; give one --seed for {flag}")
     if a.out:
         _check_out_dir("--out", Path(a.out))
     if a.rrd:
@@ -332,7 +379,9 @@ def cmd_run(a: argparse.Namespace) -> int:
     finally:
         wbar.close()
     print(f"ptz-twin run {s.name}  ->  {out}/")
-    print(_summary(r.metrics, time.perf_counter() - t_start))
+    did = (("hold baseline",) if r.baseline_fine is not None or r.hold_fine is not None else ()) + ("plots",) \
+        + (("video",) if "video" in paths else ()) + (("recording",) if "recording" in paths else ())
+    print(_summary(r.metrics, time.perf_counter() - t_start, included=did))
     print(f"reproduce it with:  ptz-twin run {paths['scenario']}")
     if "video" in paths:
         print(f"video: {paths['video']}")
@@ -407,9 +456,10 @@ def _batch(a: argparse.Namespace, s, overrides: dict, out: Path, seeds: list[int
     w = max(map(len, keys)) if keys else 6
     print(f"ptz-twin run {s.name} --seeds {a.seeds} --jobs {jobs}: {len(seeds)} runs in {wall:.1f} s  ->  "
           f"{out}/aggregate.json, {out}/runs.csv (one row per run)")
-    if not keys:
-        print("  no statistics in any run: " + (warnings[0] if warnings else "every metric is empty"))
-    else:
+    if not keys or all(m.get("los_error_deg") is None for m in results):   # the rest (lost steps ...) still shows
+        why = next((w for w in warnings if "no statistics" in w), warnings[0] if warnings else "every metric is empty")
+        print("  no statistics in any run: " + why)
+    if keys:
         print(f"  {'metric':<{w}}  {'median':>12}  {'p95':>12}")
         for k in keys:
             print(f"  {k:<{w}}  {agg[k]['median']:>12.4g}  {agg[k]['p95']:>12.4g}")
@@ -438,40 +488,66 @@ def cmd_identify(a: argparse.Namespace) -> int:
     return 0
 
 
-class _Heartbeat:
-    """Elapsed time on stderr (a tty only) while a long call without its own progress runs."""
+class _StageProgress:
+    """A tqdm bar on stderr per stage of a long call (``progress(stage, done, total, unit)``, e.g.
+    twin/thesis/reproduce.py): the stage's name, done / total in its unit, elapsed time and the ETA (tqdm's, from
+    the stage's rate so far), redrawn every second so that the elapsed time moves while a long run computes. Off
+    with --quiet or when stderr is not a terminal (the CLI's rule for every bar)."""
 
-    def __init__(self, desc: str, quiet: bool = False):
-        from tqdm import tqdm
+    def __init__(self, desc: str, quiet: bool = False, stages: tuple[str, ...] = ()):
         import threading
-        self.bar = tqdm(total=None, desc=desc, bar_format="{desc}: {elapsed} elapsed", leave=False,
-                        disable=quiet or not sys.stderr.isatty())
+        self.desc, self.stages, self.bar, self.stage = desc, stages, None, None
+        self.disabled = quiet or not sys.stderr.isatty()
+        self.lock = threading.Lock()
         self.stop = threading.Event()
         self.thread = threading.Thread(target=self._beat, daemon=True)
 
     def _beat(self):
         while not self.stop.wait(1.0):
-            self.bar.refresh()
+            with self.lock:
+                if self.bar is not None:
+                    self.bar.refresh()
+
+    def __call__(self, stage: str, done: float, total: float, unit: str) -> None:
+        from tqdm import tqdm
+        if self.disabled:
+            return
+        with self.lock:
+            if stage != self.stage:
+                if self.bar is not None:
+                    self.bar.close()
+                k = f" {self.stages.index(stage) + 1}/{len(self.stages)}" if stage in self.stages else ""
+                self.stage = stage
+                self.bar = tqdm(total=total, desc=f"{self.desc}{k}: {stage}", unit=unit, leave=False,
+                                bar_format="{desc}: {percentage:3.0f}%|{bar:20}| {n:.0f}/{total:.0f} {unit} "
+                                           "[{elapsed} elapsed, ETA {remaining}]")
+            self.bar.total = total
+            self.bar.n = done
+            self.bar.refresh()      # now, not at tqdm's next redraw: a stage's steps are seconds to minutes apart
 
     def __enter__(self):
-        self.thread.start()
+        if not self.disabled:
+            self.thread.start()
         return self
 
     def __exit__(self, *exc):
         self.stop.set()
-        self.thread.join()
-        self.bar.close()
+        if self.thread.is_alive():
+            self.thread.join()
+        with self.lock:
+            if self.bar is not None:
+                self.bar.close()
         return False
 
 
 def cmd_reproduce(a: argparse.Namespace) -> int:
-    from twin.thesis.reproduce import reproduce
+    from twin.thesis.reproduce import STAGES, reproduce
     out = Path(a.out) if a.out else Path("runs") / f"reproduce-{time.strftime('%Y%m%d-%H%M%S')}"
     _check_out_dir("--out" if a.out else "the default output folder", out)
     print(f"ptz-twin reproduce: the thesis' experiments on the twin ({'quick' if a.quick else 'full'} runs; "
           f"the full set takes several minutes on 2 cores) -> {out}/", file=sys.stderr)
-    with _Heartbeat("reproduce", a.quiet):
-        path = reproduce(out, quick=a.quick)
+    with _StageProgress("reproduce", a.quiet, STAGES) as progress:
+        path = reproduce(out, quick=a.quick, progress=progress)
     print(f"report: {path}")
     return 0
 
@@ -575,20 +651,26 @@ def cmd_faults(a: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="ptz-twin", description=__doc__.splitlines()[0])
+    p = _Parser(prog="ptz-twin", description=__doc__.splitlines()[0].replace("``", ""))
     p.add_argument("--version", action="version", version=f"ptz-twin {_version()}")
     sub = p.add_subparsers(dest="command", required=True)
+    p.subcommands = sub.choices      # name -> its parser (main names the subcommand in an error)
     sub.add_parser("list", help="the scenarios and controllers").set_defaults(func=cmd_list)
     sh = sub.add_parser("show", help="print a scenario's TOML file (a built-in name or a path), to start your own from",
                         description="Print a scenario file verbatim, comments included: "
                         "`ptz-twin show boat > mine.toml`, edit, `ptz-twin run mine.toml`.")
     sh.add_argument("scenario", help="a built-in scenario name (see `ptz-twin list`) or a path to a .toml file")
     sh.set_defaults(func=cmd_show)
-    r = sub.add_parser("run", help="run a scenario (name or path to a .toml file)")
-    r.add_argument("scenario")
+    r = sub.add_parser("run", help="run a scenario (name or path to a .toml file)",
+                       description="Run one scenario (or a batch over seeds) and write metrics.json, "
+                       "scenario.resolved.toml, timeseries.csv, the PNG plots and recording.rrd into --out; prints "
+                       "a summary and the command that reproduces it.")
+    r.add_argument("scenario", help="a built-in scenario name (see `ptz-twin list`) or a .toml file "
+                   "(start from `ptz-twin show boat > mine.toml`)")
     r.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
     r.add_argument("--seed", type=int, help="random seed (default: the scenario's)")
-    r.add_argument("--seeds", help="batch over seeds, e.g. 0-19; writes one aggregate table")
+    r.add_argument("--seeds", help="batch over seeds, e.g. 0-19 or 1,5,7; writes aggregate.json (median and p95 of "
+                   "each metric) and runs.csv (one row per run), no plots or recording")
     r.add_argument("--jobs", type=int, help="parallel processes for --seeds (default: all cores)")
     r.add_argument("--controller", help="controller name (see `ptz-twin list`)")
     r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a parameter, e.g. "
@@ -615,11 +697,15 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--seed", type=int, default=0, help="random seed of the sensors' noise (default 0)")
     i.add_argument("--out", help="output folder (default runs/identify-<axis>-<time>/)")
     i.set_defaults(func=cmd_identify)
-    f = sub.add_parser("faults", help="inject every fault of the catalogue alone; table + faults.json")
+    f = sub.add_parser("faults", help="inject every fault of the catalogue alone; table + faults.json",
+                       description="Run the scenario once fault-free, then once per fault kind with that fault "
+                       "alone (docs/faults.md): peak LOS error, recovery time, lost steps, whether the controller "
+                       "detected it. Prints the table and writes faults.json.")
     f.add_argument("--controller", default="predictive", help="controller name (default predictive)")
     f.add_argument("--scenario", default="boat", help="scenario name or .toml path (default boat)")
-    f.add_argument("--seed", type=int, default=0)
-    f.add_argument("--kinds", help="comma list of fault kinds (default: the whole catalogue)")
+    f.add_argument("--seed", type=int, default=0, help="random seed of every run (default 0)")
+    f.add_argument("--kinds", help="comma list of fault kinds, e.g. imu_stuck,encoder_spike (default: the whole "
+                   "catalogue; docs/faults.md lists it)")
     f.add_argument("--start", type=float, help="fault start [s] (default: 2 s after the still start and fade-in)")
     f.add_argument("--jobs", type=int, default=1, help="parallel processes for the faulted runs (default 1)")
     f.add_argument("--out", help="output folder (default runs/faults-<controller>-<time>/)")
@@ -627,16 +713,22 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--thermal-calibration", action="store_true",
                    help="predictive with its unit's gyro temperature coefficient (a factory thermal calibration)")
     f.set_defaults(func=cmd_faults)
-    q = sub.add_parser("reproduce", help="run the thesis' experiments and write a side-by-side report")
+    q = sub.add_parser("reproduce", help="run the thesis' experiments and write a side-by-side report",
+                       description="Run the thesis' identification, closed-loop experiments, reference-generator "
+                       "checks and the tilt study on the twin and write report.md (the thesis' claim, the twin's "
+                       "number and a verdict per row), reproduce.json and the figures. The full set takes several "
+                       "minutes on 2 cores (a progress bar per stage shows the ETA); --quick about a minute.")
     q.add_argument("--out", help="output folder (default runs/reproduce-<time>/)")
-    q.add_argument("--quick", action="store_true", help="shorter runs (for tests)")
-    q.add_argument("--quiet", action="store_true", help="no elapsed-time line")
+    q.add_argument("--quick", action="store_true", help="shorter runs, the same code (for tests; its numbers are "
+                   "not the report's)")
+    q.add_argument("--quiet", action="store_true", help="no progress bar")
     q.set_defaults(func=cmd_reproduce)
     for name, help_, func in (("sweep", "scenarios x controllers x parameter grid x seeds from a spec (docs/sweeps.md)",
                                 cmd_sweep),
                                ("tune", "tune controller parameters with Optuna against a declared cost (docs/sweeps.md)",
                                 cmd_tune)):
-        w = sub.add_parser(name, help=help_)
+        w = sub.add_parser(name, help=help_, description=help_[0].upper() + help_[1:] + "; examples in "
+                           "scenarios/sweeps/.")
         w.add_argument("spec", help="the spec file (.toml), e.g. scenarios/sweeps/sea-states.toml")
         w.add_argument("--jobs", type=int, help="parallel runs (default: all cores; with --ray local: its CPUs)")
         w.add_argument("--ray", metavar="ADDRESS|auto|local", help="run on Ray: local starts it here, auto or "
@@ -650,7 +742,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args, extra = parser.parse_known_args(argv)
+    if extra:      # named by the subcommand's own parser: "(see `ptz-twin show --help`)", not the top level's
+        parser.subcommands.get(args.command, parser).error(f"unrecognized arguments: {' '.join(extra)}")
     import logging
     # dm_control logs "WARNING:absl:Nan, Inf or huge value in QACC" before the twin raises SimulationUnstableError,
     # which the CLI reports as its one line (errors from absl still show)
@@ -659,6 +754,8 @@ def main(argv: list[str] | None = None) -> int:
     from controllers.core.overrides import OverrideError
     from controllers.core.validation import ParameterError
     try:
+        if isinstance(getattr(args, "out", None), str) and not args.out.strip():
+            raise UserError(f"--out {args.out!r}: expected a folder (leave --out out for the default under runs/)")
         status = args.func(args)
         sys.stdout.flush()      # a closed pipe shows here, not at the interpreter's exit
         return status

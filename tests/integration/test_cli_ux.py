@@ -200,3 +200,145 @@ def test_the_3d_view_is_framed_on_the_camera_and_follows_it(tmp_path):
     deck = r.fine["base_pos_world_m"][0]
     v = deck - pos
     assert math.degrees(math.acos(np.dot(v, look) / np.linalg.norm(v))) > 30.0
+
+
+# ----------------------------------------------------------------------------------------------- power-on calibration
+@pytest.fixture(scope="module")
+def predictive_run():
+    """predictive on the still scenario for 1 s: its 24.2 s power-on sweep on a still base runs before it."""
+    return run("still", "predictive", duration_s=1.0, seed=0, baseline=False)
+
+
+def _calibration_end_from_diagnostics(r) -> float:
+    """Where the controller's own `calibrating` diagnostic stops being 1: the sweep's end, measured."""
+    t, c = r.ticks["t_s"], r.diagnostics["calibrating"]
+    return float(t[np.flatnonzero(c == 1.0)[-1]])
+
+
+def test_the_summary_says_the_calibration_is_part_of_the_excluded_start(predictive_run):
+    r = predictive_run
+    m, dt = r.metrics, 0.05                        # the controller's 20 Hz tick
+    end_s = _calibration_end_from_diagnostics(r)
+    cal = cli._calibration_s(m)
+    assert cal is not None and cal[0] == pytest.approx(end_s, abs=1.5 * dt) and cal[1] == r.meta["power_on_still_s"]
+    out = cli._summary(m, end_to_end_s=(m["duration_s"] + cal[1]) / 2.0)
+    line = next(x for x in out.splitlines() if "statistics window" in x)
+    assert f"t >= {m['transient_s']:g} s (0-{cal[0]:g} s: predictive's power-on calibration sweep, on a still base" \
+        in line
+    assert f"then {m['transient_s'] - cal[0]:g} s of start-up excluded" in line
+    duration = next(x for x in out.splitlines() if x.strip().startswith("duration"))
+    assert f"after {cal[1]:g} s of still base" in duration and f"ends at {1.0 + cal[1]:g} s" in duration
+    # the end-to-end factor counts the simulated still phase too: (1 + 24.2) s simulated in half that wall time
+    assert "; 2.0x end to end" in out
+
+
+def test_the_plots_shade_the_calibration_where_the_controller_calibrated(predictive_run):
+    from matplotlib.figure import Figure
+    from twin.outputs import plots
+    r = predictive_run
+    ax = Figure().subplots()
+    handles = plots._shade_window(ax, r.meta, r.ticks["t_s"])
+    band = next(h for h in handles if "power-on calibration" in h.get_label())
+    x0, x1 = band.get_x(), band.get_x() + band.get_width()       # axvspan: a Rectangle, data x
+    assert x0 == 0.0 and x1 == pytest.approx(_calibration_end_from_diagnostics(r), abs=0.075)
+    assert f"t < {x1:g} s, base held still" in band.get_label() and "predictive's" in band.get_label()
+    window = next(h for h in handles if "statistics window" in h.get_label())
+    assert f"t >= {r.meta['statistics_from_s']:g} s" in window.get_label()
+
+
+def test_a_run_without_calibration_has_no_calibration_band_or_text():
+    from matplotlib.figure import Figure
+    from twin.outputs import plots
+    meta = {"controller": "thesis", "power_on_still_s": 0.0, "statistics_from_s": 2.0}
+    handles = plots._shade_window(Figure().subplots(), meta, np.linspace(0.0, 4.0, 81))
+    assert [h.get_label() for h in handles] == ["statistics window (t >= 2 s)"]
+    m = {"scenario": "x", "controller": "thesis", "seed": 0, "duration_s": 10.0, "realtime_factor": 20.0,
+         "transient_s": 2.0, "los_error_deg": {"rms": 0.1, "p95": 0.2, "max": 0.3}}
+    out = cli._summary(m, end_to_end_s=2.0)
+    assert "t >= 2 s (start-up excluded)" in out and "calibration" not in out and "5.0x end to end" in out
+
+
+# ----------------------------------------------------------------------------------------------- reproduce progress
+@pytest.mark.parametrize("workers", [1, 2])
+def test_run_jobs_reports_each_finished_job_and_its_simulated_seconds(workers):
+    """The callback counts jobs and simulated seconds up to the totals (what the ETA is computed from), once at 0
+    and once per job; the results are the same as without it (keyed, not ordered by completion)."""
+    from twin.thesis.jobs import Job, run_jobs
+    jobs = [Job("a", "step-pan-5", 0.3, "pid-joint"), Job("b", "step-pan-5", 0.6, "pid-joint"),
+            Job("c", "step-pan-5", 0.45, "pid-joint", seed=1)]
+    calls = []
+    got = run_jobs(jobs, workers, progress=lambda *c: calls.append(c))
+    assert [c[0] for c in calls] == [0, 1, 2, 3] and {c[1] for c in calls} == {3}
+    assert all(c[3] == pytest.approx(1.35) for c in calls) and calls[-1][2] == pytest.approx(1.35)
+    done_s = [c[2] for c in calls]
+    assert done_s == sorted(done_s) and sorted(np.diff(done_s)) == pytest.approx([0.3, 0.45, 0.6])
+    plain = run_jobs(jobs, 1)
+    assert set(got) == set(plain) == {"a", "b", "c"}
+    for k in plain:
+        assert got[k]["metrics"] == plain[k]["metrics"]
+
+
+class _Tty:
+    """A stderr that says it is a terminal and keeps what is written."""
+
+    def __init__(self):
+        self.text = ""
+
+    def write(self, s):
+        self.text += s
+        return len(s)
+
+    def flush(self):
+        pass
+
+    def isatty(self):
+        return True
+
+
+def test_the_reproduce_bar_names_the_stage_and_shows_an_eta(monkeypatch):
+    tty = _Tty()
+    monkeypatch.setattr("sys.stderr", tty)
+    stages = ("twin runs", "identification")
+    with cli._StageProgress("reproduce", False, stages) as bar:
+        bar("twin runs", 0.0, 100.0, "sim s")
+        bar("twin runs", 40.0, 100.0, "sim s")
+        bar("identification", 1, 3, "step")
+    assert "reproduce 1/2: twin runs:" in tty.text and "40/100 sim s" in tty.text and "ETA" in tty.text
+    assert "reproduce 2/2: identification:" in tty.text and "1/3 step" in tty.text
+    quiet, not_tty = _Tty(), _Tty()
+    monkeypatch.setattr("sys.stderr", quiet)
+    with cli._StageProgress("reproduce", True, stages) as bar:         # --quiet
+        bar("twin runs", 40.0, 100.0, "sim s")
+    not_tty.isatty = lambda: False
+    monkeypatch.setattr("sys.stderr", not_tty)
+    with cli._StageProgress("reproduce", False, stages) as bar:        # a pipe or a file
+        bar("twin runs", 40.0, 100.0, "sim s")
+    assert quiet.text == not_tty.text == ""
+
+
+# ----------------------------------------------------------------------------------------------- a newcomer's tries
+def test_an_extra_argument_points_at_the_subcommands_help(capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.main(["show", "boat", "extra"])
+    err = capsys.readouterr().err.strip()
+    assert e.value.code == cli.EXIT_USAGE
+    assert err == "ptz-twin: error: unrecognized arguments: extra (see `ptz-twin show --help`)"
+
+
+def test_the_end_to_end_factor_names_only_what_the_run_did(tmp_path, capsys):
+    """A joint experiment has no hold baseline, and --no-rrd writes no recording: the line must not claim them."""
+    assert cli.main(["run", "step-pan-5", "--duration", "0.4", "--no-rrd", "--quiet", "--out", str(tmp_path)]) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines() if "real-time factor" in x)
+    assert line.endswith("x end to end: plots included)"), line
+    assert not (tmp_path / "recording.rrd").exists()
+    assert "1.0x end to end: a and b included)" in cli._summary(
+        {"scenario": "x", "controller": "c", "seed": 0, "duration_s": 1.0, "realtime_factor": 2.0,
+         "los_error_deg": None}, 1.0, included=("a", "b"))
+
+
+def test_a_batch_without_statistics_says_so_above_its_table(tmp_path, capsys):
+    assert cli.main(["run", "boat", "--seeds", "0,1", "--duration", "0.3", "--jobs", "1", "--quiet",
+                     "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "no statistics in any run: seed 0: no statistics: the run ends at 0.3 s" in out
+    assert "los_error_deg" not in out                    # no empty LOS rows pretending to be results
