@@ -250,7 +250,7 @@ def _run_one(args: tuple) -> dict[str, Any]:
     scenario, controller, duration, seed, overrides, *eis = args
     from twin.run import run
     return run(scenario, controller, duration_s=duration, seed=seed, overrides=overrides,
-               eis=True if eis and eis[0] else None).metrics
+               eis=True if eis and eis[0] else None, record=False).metrics   # metrics only: no rrd for a long run
 
 
 def _rerun_command(path: Path) -> str:
@@ -444,10 +444,11 @@ def _batch(a: argparse.Namespace, s, overrides: dict, out: Path, seeds: list[int
         agg[k] = {"median": float(np.median(vals)), "p95": float(np.percentile(vals, 95)), "n": int(len(vals))}
     out.mkdir(parents=True, exist_ok=True)
     warnings = sorted({f"seed {m['seed']}: {w}" for m in results for w in m.get("warnings") or ()})
-    (out / "aggregate.json").write_text(json.dumps({"scenario": s.name, "seeds": seeds, "jobs": jobs,
-                                                    "wall_s": wall, "metrics": agg, "warnings": warnings,
-                                                    "runs": results}, indent=2) + "\n")
-    with open(out / "runs.csv", "w", newline="") as fh:       # one row per run, every numeric leaf
+    from twin.sweep.runner import atomic_path, atomic_write_text   # an interrupt leaves the old file or none
+    atomic_write_text(out / "aggregate.json", json.dumps({"scenario": s.name, "seeds": seeds, "jobs": jobs,
+                                                          "wall_s": wall, "metrics": agg, "warnings": warnings,
+                                                          "runs": results}, indent=2) + "\n")
+    with atomic_path(out / "runs.csv") as tmp, open(tmp, "w", newline="") as fh:   # one row per run, every leaf
         cols = ["seed"] + [k for k in all_keys if k != "seed"]
         wr = csv.writer(fh)
         wr.writerow(cols)

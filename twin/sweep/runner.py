@@ -181,7 +181,8 @@ def execute(task: BaselineTask | tuple[RunTask, dict | None]) -> dict[str, Any]:
     row.update({f"param.{k}": v for k, v in rt.params})
     try:
         r = twin.run.run(rt.scenario, rt.controller, duration_s=rt.duration_s, seed=rt.seed,
-                         overrides=dict(rt.overrides), baseline=base if base is not None else False)
+                         overrides=dict(rt.overrides), baseline=base if base is not None else False,
+                         record=False)                 # metrics only: a long run streams no rrd to the spool
     except SimulationUnstableError as e:
         row.update(status="unstable", error=str(e).splitlines()[0])
         return row
