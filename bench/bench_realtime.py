@@ -107,6 +107,10 @@ def bare_replay(cfg, s) -> tuple[float, bool]:
     return best, same
 
 
+#: inside "controller": filterpy's predict + update per 500 Hz sample (controllers/estimation/fusion.py)
+NESTED = "  of which filterpy predict + update"
+
+
 def budget(controller: str, dur: float) -> dict[str, float]:
     """ms of wall time per simulated second, per component of the loop (wrappers cost ~1 us per call)."""
     import twin.loop.controller_port as CP
@@ -114,6 +118,7 @@ def budget(controller: str, dur: float) -> dict[str, float]:
     import twin.loop.parts as P
     import twin.loop.recorder as R
     import twin.loop.twin as T
+    import controllers.estimation.fusion as F
     acc: dict[str, float] = defaultdict(float)
     saved = []
 
@@ -134,7 +139,7 @@ def budget(controller: str, dur: float) -> dict[str, float]:
                              (P.BaseServoPart, "before_tick", "base references + feed-forward"),
                              (P.DrivePart, "before_tick", "TMC4361A ramp plans"),
                              (R.Recorder, "tick", "recorder (per tick)"), (R.Recorder, "finish", "recorder finish"),
-                             (T.Twin, "_check_stable", "stability check")):
+                             (T.Twin, "_check_stable", "stability check"), (F.RollPitchKalman, "step", NESTED)):
         wrap(obj, name, label)
     try:
         r = run("boat", controller, duration_s=dur, baseline=False)
@@ -143,7 +148,7 @@ def budget(controller: str, dur: float) -> dict[str, float]:
             setattr(obj, name, f)
     total = r.metrics["wall_s"]
     out = {k: 1e3 * v / dur for k, v in sorted(acc.items(), key=lambda x: -x[1])}
-    out["rest of the loop (Python per tick)"] = 1e3 * (total - sum(acc.values())) / dur
+    out["rest of the loop (Python per tick)"] = 1e3 * (total - sum(v for k, v in acc.items() if k != NESTED)) / dur
     out["total"] = 1e3 * total / dur
     return out
 
@@ -200,6 +205,14 @@ def main() -> None:
     print("[4] thesis run, ms of wall time per simulated second:")
     for k, v in b.items():
         print(f"      {k:36s} {v:7.2f}")
+    floor = b[NESTED] + b["physics kernel (compiled)"]
+    res["thesis_ceiling_rtf"] = 1e3 / floor
+    print(f"    filterpy + the compiled kernel alone: {floor:.2f} ms per simulated second -> the thesis stack cannot "
+          f"exceed {res['thesis_ceiling_rtf']:.0f}x while filterpy runs per sample (target 60x)")
+    jobs = os.cpu_count() or 1
+    res["sweep_1000_floor_s"] = 1000 * 60.0 * (floor / 1e3 + 1.0 / res["hold_kernel_only_rtf"]) / jobs
+    print(f"    1000 seeds x 60 s on {jobs} cores with nothing but filterpy and the kernels (thesis run + hold baseline): "
+          f"{res['sweep_1000_floor_s']:.0f} s (target < 600 s)")
     Path("runs").mkdir(exist_ok=True)
     Path("runs/bench.json").write_text(json.dumps(res, indent=2) + "\n")
     print("-> runs/bench.json")
