@@ -495,7 +495,11 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
     g = cfg.model.gimbal
     # the window starts after the calibration too when it runs inside the scenario ([calibration] still_s < need)
     transient = max(pre_s + s.settle_s, need_s) + min(DEFAULT_TRANSIENT_S, s.duration_s / 4)
-    meta = {"scenario": s.name, "seed": s.seed, "duration_s": s.duration_s, "power_on_still_s": pre_s,
+    if need_s > 0.0 and s.experiment is None:   # the power-on sweep's length, for the plots' band and the summary
+        meta_cal = {"calibration_s": need_s}
+    else:
+        meta_cal = {}
+    meta = {"scenario": s.name, "seed": s.seed, "duration_s": s.duration_s, "power_on_still_s": pre_s, **meta_cal,
             "controller": name, "experiment": s.experiment.meta() if s.experiment else None, "base": base.describe(),
             "faults": [f.describe() for f in fault_list], "statistics_from_s": transient,
             "tilt_range_rad": (g.tilt_min_rad, g.tilt_max_rad)}
