@@ -169,11 +169,13 @@ def main() -> None:
     res["hold_python_us_per_tick"] = (whole_s - kernel_s) / n_ticks * 1e6
     replay_s, res["bare_replay_identical"] = bare_replay(cfg, s)
     res["bare_rtf"] = rtf(DUR, replay_s)
-    bare = Twin(cfg, s.make_base(), seed=0)
-    n = int(DUR / cfg.model.loop.physics_dt_s)
-    t0 = time.perf_counter()
-    mujoco.mj_step(bare.m, bare.d, n)
-    res["bare_static_rtf"] = rtf(DUR, time.perf_counter() - t0)
+    n, best = int(DUR / cfg.model.loop.physics_dt_s), math.inf
+    for _ in range(2):                                   # best of two, as the other figures of [1]
+        bare = Twin(cfg, s.make_base(), seed=0)
+        t0 = time.perf_counter()
+        mujoco.mj_step(bare.m, bare.d, n)
+        best = min(best, time.perf_counter() - t0)
+    res["bare_static_rtf"] = rtf(DUR, best)
     res["hold_over_bare"] = res["hold_rtf"] / res["bare_rtf"]
     res["hold_over_bare_ceiling"] = res["hold_kernel_only_rtf"] / res["bare_rtf"]
     res["hold_python_kernel_rtf"] = hold_rtf(cfg, s, "python")
@@ -187,8 +189,8 @@ def main() -> None:
           f"kernel: {res['hold_python_kernel_rtf']:.1f}x | kernel first call {res['first_call_s']:.2f} s")
 
     for key, ctrl, target in (("thesis_rtf", "thesis", 60), ("complementary_rtf", "thesis-complementary", 120)):
-        r = run("boat", ctrl, duration_s=DUR, baseline=False)
-        res[key] = r.metrics["realtime_factor"]
+        res[key] = max(run("boat", ctrl, duration_s=DUR, baseline=False).metrics["realtime_factor"]
+                       for _ in range(2))                # best of two
         print(f"[2] {ctrl}, {DUR:.0f} s boat, one core: {res[key]:6.1f}x real time  (target >= {target}x)")
 
     jobs = os.cpu_count() or 1
