@@ -126,6 +126,16 @@ MUTATIONS: tuple[Mutation, ...] = (
              "u[i] = _clip(u[i] + 1.1 * g * (w_des[i] - w_meas[i]), lim)",
              "the cascade's rate-loop gain 10 % above its setting",
              ("tests/unit/controllers/test_cascade_rate_loop.py",)),
+    Mutation("stream-boundary-frame", "twin/evaluation/streaming.py",
+             "        if self._im_axis is not None:",
+             "        if False:",
+             "a streamed run drops the frame pair across each segment boundary from the image motion",
+             ("tests/integration/test_streaming.py",)),
+    Mutation("imu-compiled-filter-order", "twin/sensors/imu_compiled.py",
+             "ZI[f, n + 1, c] + x * B[f, n + 1] - y * A[f, n + 1]",
+             "ZI[f, n + 1, c] + (x * B[f, n + 1] - y * A[f, n + 1])",
+             "the compiled DLPF's sum re-associated (last-bit differences from scipy's lfilter)",
+             ("tests/unit/twin/test_imu_compiled.py",)),
 )
 
 
