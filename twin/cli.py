@@ -302,6 +302,19 @@ def cmd_list(_: argparse.Namespace) -> int:
     return 0
 
 
+def _collect_sets(pairs) -> dict[str, Any]:
+    """The --set assignments as one dict, in order (a later key wins), except ``faults+``: each one appends (one
+    table or a list of them), so ``--set 'faults+={...}' --set 'faults+={...}'`` injects both."""
+    out: dict[str, Any] = {}
+    for k, v in pairs:
+        if k == "faults+" and k in out:
+            prev = out[k] if isinstance(out[k], list) else [out[k]]
+            out[k] = prev + (v if isinstance(v, list) else [v])
+        else:
+            out[k] = v
+    return out
+
+
 def cmd_run(a: argparse.Namespace) -> int:
     seeds = _check_run_flags(a)      # before importing mujoco (an empty MUJOCO_GL warns on import)
     from scenarios.loader import load
@@ -310,7 +323,7 @@ def cmd_run(a: argparse.Namespace) -> int:
     from twin.loop.twin import SimulationUnstableError
     CONTROLLERS = controllers()
     s = load(a.scenario)
-    overrides = dict(parse_assignment(x) for x in a.set or [])
+    overrides = _collect_sets(parse_assignment(x) for x in a.set or [])
     if a.controller is not None and a.controller not in CONTROLLERS:
         raise UserError(f"unknown controller {a.controller!r}; available: {', '.join(CONTROLLERS)}")
     from twin.loop.recorder import memory_check   # issue 12 sec. 4: refuse before starting what cannot fit
@@ -639,7 +652,10 @@ def cmd_faults(a: argparse.Namespace) -> int:
             raise UserError(f"--thermal-calibration: only the predictive stack compensates the gyro's temperature; "
                             f"not {a.controller!r}")
         from twin.faults.thermal import thermal_calibration
-        overrides = {"controller.predictive.gyro_tempco_sensor_rad_s_per_c": list(thermal_calibration(seed=a.seed))}
+        from twin.run import resolve_scenario, scenario_twin_config
+        imu = scenario_twin_config(resolve_scenario(a.scenario, seed=a.seed)).imu   # the scenario's own unit
+        overrides = {"controller.predictive.gyro_tempco_sensor_rad_s_per_c":
+                     list(thermal_calibration(imu, seed=a.seed))}
     try:
         rows = campaign.run_campaign(a.scenario, a.controller, seed=a.seed, kinds=kinds, start_s=a.start,
                                      progress=say, jobs=a.jobs, overrides=overrides)

@@ -409,6 +409,12 @@ def _hold_los(s: Scenario, cfg: TwinConfig, base: Any, meta: dict[str, Any], tra
     return _metrics_of(hrec, st, meta, transient_s)["los_error_deg"]
 
 
+def scenario_twin_config(s: Scenario) -> TwinConfig:
+    """The TwinConfig a run of the resolved scenario ``s`` builds (its twin overrides applied; controller.* ignored)."""
+    twin_o, _ = _split_overrides(s.overrides)
+    return twin_config(s, twin_o)
+
+
 def hold_baseline(scenario: Scenario | str | Path, *, duration_s: float | None = None, seed: int | None = None,
                   overrides: dict[str, Any] | None = None) -> dict | None:
     """The hold baseline of :func:`run`'s ``attenuation_db`` (its ``los_error_hold_deg``), computed alone so that
@@ -421,7 +427,8 @@ def hold_baseline(scenario: Scenario | str | Path, *, duration_s: float | None =
     twin_o, _ = _split_overrides(s.overrides)
     cfg = twin_config(s, twin_o)
     meta = {"scenario": s.name, "seed": s.seed, "duration_s": s.duration_s, "experiment": None}
-    return _hold_los(s, cfg, s.make_base(), meta, s.settle_s + min(DEFAULT_TRANSIENT_S, s.duration_s / 4))
+    base = with_base_faults(s.make_base(), as_faults(s.faults, f"{s.name}: [[faults]]"))   # as run()'s own hold
+    return _hold_los(s, cfg, base, meta, s.settle_s + min(DEFAULT_TRANSIENT_S, s.duration_s / 4))
 
 
 def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *, duration_s: float | None = None,

@@ -300,8 +300,8 @@ class ResidualMonitor:
     ``n_sigma`` times the residual's own running RMS (an exponential mean of r^2 over ``tau_s``, floored at the
     14-bit encoder's quantization noise, 2 pi / 2^14 / sqrt(12)): the axis did not do what was commanded, by less
     than the 3 deg gate (a chip that lost its ramp, commands that never arrived). Assumptions: 6 sigma, 5 s (the
-    largest fault-free residual of predictive, 30 s, seed 0, is 2.5-3.2 RMS on the boats, 2.4 on shakespear,
-    5.6 on the robot arm's sudden stops; docs/faults.md). A flagged residual does not update the RMS (a fault does
+    largest fault-free residual of predictive, 30 s, seed 0, is 2.5-3.2 RMS on the boats and 2.4 on shakespear; the
+    robot arm's sudden stops exceed 6 on 85 ticks of seed 0 and 32 of seed 1, false alarms: docs/faults.md). A flagged residual does not update the RMS (a fault does
     not teach the monitor that faults are normal); nothing is flagged in the first ``warmup_s`` (assumption: 2 s,
     40 ticks). Flag only."""
 

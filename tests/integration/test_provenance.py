@@ -136,3 +136,48 @@ def test_set_faults_errors_name_the_key_and_the_kinds(tmp_path):
         resolve_scenario("boat", overrides={"faults": {"kind": "encoder_spike", "magnitude_deg": 400}})
     s = resolve_scenario("boat", overrides={"faults+": {"kind": "imu_stuck", "start_s": 5.0}})
     assert [f.kind for f in s.faults] == ["imu_stuck"] and "faults+" not in s.overrides
+
+
+def test_repeated_faults_plus_appends_every_one():
+    """--set 'faults+=...' given twice injects both (a dict of the assignments kept only the last)."""
+    from controllers.core.overrides import parse_assignment
+    from twin.run import resolve_scenario
+    sets = ['faults+={kind = "imu_stuck", start_s = 5}', 'faults+=[{kind = "imu_stuck", start_s = 8}]',
+            'faults+={kind = "encoder_spike", start_s = 9}']
+    s = resolve_scenario("boat", overrides=cli._collect_sets(parse_assignment(x) for x in sets))
+    assert [(f.kind, f.start_s) for f in s.faults] == [("imu_stuck", 5.0), ("imu_stuck", 8.0), ("encoder_spike", 9.0)]
+
+
+def test_the_hold_baseline_alone_sees_the_base_faults_as_run_does():
+    """hold_baseline (what a sweep shares between controllers) on the faulted base, like run()'s own hold."""
+    from twin.run import hold_baseline, run
+    sets = {"faults": [{"kind": "base_fast_turn", "start_s": 9.0}]}
+    alone = hold_baseline("boat", duration_s=14.0, seed=0, overrides=sets)
+    own = run("boat", "thesis-ff", duration_s=14.0, seed=0, overrides=sets,
+              record=False).metrics["los_error_hold_deg"]
+    assert alone == own and alone["rms"] > 20.0          # the held camera turned with the base (160 deg)
+
+
+def test_thermal_calibration_of_the_scenarios_own_unit(tmp_path, monkeypatch):
+    """`ptz-twin faults --thermal-calibration` calibrates the IMU the scenario's runs build (its [overrides]), not
+    the default one: a hotter unit's drawn tempco is another coefficient."""
+    import tomli_w
+    import twin.faults.campaign as campaign
+    import twin.faults.thermal as thermal
+    p = tmp_path / "hot.toml"
+    p.write_text(tomli_w.dumps(dump(replace(load("boat"), overrides={"imu.gyro_bias_tempco_std_dps_per_c": 0.1}))))
+    seen = {}
+    real = thermal.thermal_calibration
+
+    def spy(imu_params=None, seed=0):
+        seen["imu"], seen["seed"] = imu_params, seed
+        return real(imu_params, seed=seed)
+    monkeypatch.setattr(thermal, "thermal_calibration", spy)
+    monkeypatch.setattr(campaign, "run_campaign", lambda *a, **k: (seen.update(overrides=k["overrides"]), [])[1])
+    monkeypatch.setattr(campaign, "write", lambda rows, out: {"json": out / "faults.json"})
+    monkeypatch.setattr(campaign, "table", lambda rows: "")
+    cli.main(["faults", "--scenario", str(p), "--controller", "predictive", "--thermal-calibration", "--seed", "3",
+              "--kinds", "imu_temperature_ramp", "--out", str(tmp_path / "f")])
+    assert seen["seed"] == 3 and seen["imu"].gyro_bias_tempco_std_dps_per_c == 0.1
+    assert seen["overrides"]["controller.predictive.gyro_tempco_sensor_rad_s_per_c"] == list(real(seen["imu"], seed=3))
+    assert list(real(seen["imu"], seed=3)) != list(real(None, seed=3))      # the default unit would differ
