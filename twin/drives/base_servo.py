@@ -41,7 +41,7 @@ class BaseDrive:
         self._m, self._d = physics.model.ptr, physics.data.ptr
         self._bias = physics.data.ptr.qfrc_bias            # a view into mjData, taken once
 
-    def feedforward(self, physics, qd_ref: np.ndarray, qdd_ref: np.ndarray) -> np.ndarray:
+    def feedforward(self, qd_ref: np.ndarray, qdd_ref: np.ndarray) -> np.ndarray:
         """(N, 6) generalized forces for the base dofs, with M and the bias force taken at the current state."""
         mujoco.mj_fullM(self._m, self._d, self._M)
         M_bb = self._M[self._ix]

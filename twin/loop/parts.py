@@ -57,7 +57,7 @@ class BaseServoPart:
         self.nodes = np.arange(0, schedule.n_tick + 1, schedule.n_truth)
         self.W = interp_matrix(schedule.n_tick, self.nodes)
         self.q_ref = self.ff = None
-        self._blk_s0, self._blk_n, self._blk = -1, 0, None
+        self._blk_s0, self._blk = -1, None
 
     def _block(self, step_index: int, h: float) -> None:
         """Sample the trajectory at the nodes of ticks step_index, step_index + n_tick, ... (BLOCK_TICKS of them),
@@ -68,16 +68,16 @@ class BaseServoPart:
         q_n, qd_n, qdd_n = base_refs(self.trajectory.sample(t_nodes.ravel()))
         k = len(self.nodes)
         self._blk = tuple(np.matmul(self.W, x.reshape(B, k, 6)) for x in (q_n, qd_n, qdd_n))
-        self._blk_s0, self._blk_n = step_index, B
+        self._blk_s0 = step_index
 
     def before_tick(self, step_index: int, h: float) -> None:
         j, r = divmod(step_index - self._blk_s0, self.n_tick)
-        if self._blk is None or step_index < self._blk_s0 or r or j >= self._blk_n:
+        if self._blk is None or step_index < self._blk_s0 or r or j >= self.BLOCK_TICKS:
             self._block(step_index, h)
             j = 0
         q, qd, qdd = self._blk
         self.q_ref, qd_ref, qdd_ref = q[j], qd[j], qdd[j]
-        self.ff = self.drive.feedforward(self.physics, qd_ref, qdd_ref)
+        self.ff = self.drive.feedforward(qd_ref, qdd_ref)
 
     def publish(self, T, i: int) -> None:
         T["base_ref_q"][i] = self.q_ref[0]

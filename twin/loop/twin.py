@@ -200,7 +200,7 @@ class Twin:
         q, qd, qdd = base_refs(self.base_trajectory.sample(np.zeros(1)))
         for _ in range(200):
             d.ctrl[self.base.act] = q[0]
-            d.qfrc_applied[self.base.dofs] = self.base.feedforward(self.physics, np.zeros((1, 6)), np.zeros((1, 6)))[0]
+            d.qfrc_applied[self.base.dofs] = self.base.feedforward(np.zeros((1, 6)), np.zeros((1, 6)))[0]
             for dr in self.drives.values():
                 dr.actuate(dr.rotor_offset_rad, 0.0)
             d.qvel[self.base.dofs] = 0.0
@@ -283,9 +283,9 @@ class Twin:
                 fail("Twin", "base actuators/dofs", idx.tolist(), "six consecutive indices (twin/plant/model.py)")
         dr = (self.drives["pan"], self.drives["tilt"])
         n_enc_max = self.n_tick // self.n_enc + 2
-        # the mjData arrays as numpy views, taken once (each attribute access makes a new view object)
-        self._views = (d.ctrl, d.qfrc_applied, d.qpos, d.qvel, d.qacc, d.sensordata, d.xpos, d.xquat)
         return dict(fn=K.entry_points(), m_addr=int(m._address), d_addr=int(d._address),
+                    # the mjData arrays as numpy views, taken once (each attribute access makes a new view object)
+                    views=(d.ctrl, d.qfrc_applied, d.qpos, d.qvel, d.qacc, d.sensordata, d.xpos, d.xquat),
                     b_act0=int(bp.drive.act[0]), b_dof0=int(bp.drive.dofs[0]),
                     drv_p=np.stack([x.kernel_params() for x in dr]), drv_s=np.zeros((2, K.N_STATE)),
                     v_scratch=np.empty((2, m.nv)), reads=np.empty((2, m.nsensordata)),
@@ -308,7 +308,7 @@ class Twin:
         bp, (pp, tp) = self.base_part, self.drive_parts
         t_end, truth.j, n_read = substeps(
             ka["fn"], ka["m_addr"], ka["d_addr"], k0, k1, self.step_index, d.time, self.h, 1.0 / self.h,
-            self.n_truth, self.n_enc, *self._views,
+            self.n_truth, self.n_enc, *ka["views"],
             ka["b_act0"], ka["b_dof0"], bp.q_ref, bp.ff, pp.x, pp.v, tp.x, tp.v, ka["drv_p"], drv_s,
             self.gyro_adr, self.accel_adr, imu.raw, imu.raw_t, ka["body_ids"], truth.t, truth.pos, truth.quat,
             truth.j, ka["v_scratch"], ka["reads"], ka["enc_buf"], self.qadr["pan"], self.qadr["tilt"])
