@@ -103,6 +103,7 @@ class _Path:
         self._ZI = np.zeros((len(self.filters), self._bank[0].shape[1] - 1, 3))
         self._nobias = np.zeros((1, self.k))
         self._noz = np.zeros((1, 2 * self.k))
+        self._started = False
         self.compiled = True
 
     def _run_compiled(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
@@ -110,12 +111,10 @@ class _Path:
         z = self.rng.standard_normal((m, 2 * k)) if (self.white or self.walk) else self._noz
         u = np.empty((m, k))
         bias = np.empty((m, k)) if self.walk else self._nobias
-        init = self.zi is None
         B, A, ZU, C0 = self._bank
         self._c.path_run(x @ self.mt, self.scale_const, self.bias_const, z, k, self.sigma_rw, self.sigma_w, self.walk,
-                         self.white, self.rw[0], self.clip_si, init, B, A, ZU, C0, self._ZI, u, bias)
-        if init:
-            self.zi = self._ZI        # marks the filters as started (the numpy path is not used once compiled)
+                         self.white, self.rw[0], self.clip_si, not self._started, B, A, ZU, C0, self._ZI, u, bias)
+        self._started = True          # the DLPF states in _ZI start from the first sample's steady state once
         return u, (bias if self.walk else self.bias_const), self.t0_c
 
     def run(self, x: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | float]:
