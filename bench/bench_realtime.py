@@ -22,6 +22,7 @@ import os
 import sys
 import time
 from collections import defaultdict
+from contextlib import contextmanager
 from pathlib import Path
 
 import mujoco
@@ -48,28 +49,42 @@ def hold_rtf(cfg, s, kernel: str) -> float:
     return rtf(DUR, time.perf_counter() - t0)
 
 
+@contextmanager
+def timed(targets, acc: dict[str, float]):
+    """Wrap each (object, attribute, label) of ``targets`` so that its wall time accumulates in acc[label]; the
+    originals are put back on exit (a wrapper costs ~1 us per call)."""
+    saved = []
+
+    def wrapper(f, label):
+        def w(*a, **k):
+            t0 = time.perf_counter()
+            try:
+                return f(*a, **k)
+            finally:
+                acc[label] += time.perf_counter() - t0
+        return w
+    try:
+        for obj, name, label in targets:
+            f = getattr(obj, name)
+            saved.append((obj, name, f))
+            setattr(obj, name, wrapper(f, label))
+        yield acc
+    finally:
+        for obj, name, f in saved:
+            setattr(obj, name, f)
+
+
 def hold_split(cfg, s) -> tuple[float, float]:
     """(whole run, compiled kernel alone) wall seconds of the hold run, best of two."""
     import twin.loop.kernel as K
-    f, acc, best = K.substeps, [0.0], None
-
-    def timed(*a):
-        t0 = time.perf_counter()
-        try:
-            return f(*a)
-        finally:
-            acc[0] += time.perf_counter() - t0
-    K.substeps = timed
-    try:
-        for _ in range(2):
-            acc[0] = 0.0
+    best = None
+    for _ in range(2):
+        with timed([(K, "substeps", "kernel")], defaultdict(float)) as acc:
             twin = Twin(cfg, s.make_base(), seed=0)
             t0 = time.perf_counter()
             twin.run(HoldController(), DUR)
-            run = (time.perf_counter() - t0, acc[0])
-            best = run if best is None or run[0] < best[0] else best
-    finally:
-        K.substeps = f
+            run = (time.perf_counter() - t0, acc["kernel"])
+        best = run if best is None or run[0] < best[0] else best
     return best
 
 
@@ -119,33 +134,14 @@ def budget(controller: str, dur: float) -> dict[str, float]:
     import twin.loop.recorder as R
     import twin.loop.twin as T
     import controllers.estimation.fusion as F
-    acc: dict[str, float] = defaultdict(float)
-    saved = []
-
-    def wrap(obj, name, label):
-        f = getattr(obj, name)
-        saved.append((obj, name, f))
-
-        def w(*a, **k):
-            t0 = time.perf_counter()
-            try:
-                return f(*a, **k)
-            finally:
-                acc[label] += time.perf_counter() - t0
-        setattr(obj, name, w)
-
-    for obj, name, label in ((K, "substeps", "physics kernel (compiled)"), (CP.ControllerPort, "step", "controller"),
-                             (P.ImuPart, "read", "MPU-6050 model (per tick)"),
-                             (P.BaseServoPart, "before_tick", "base references + feed-forward"),
-                             (P.DrivePart, "before_tick", "TMC4361A ramp plans"),
-                             (R.Recorder, "tick", "recorder (per tick)"), (R.Recorder, "finish", "recorder finish"),
-                             (T.Twin, "_check_stable", "stability check"), (F.RollPitchKalman, "step", NESTED)):
-        wrap(obj, name, label)
-    try:
+    targets = ((K, "substeps", "physics kernel (compiled)"), (CP.ControllerPort, "step", "controller"),
+               (P.ImuPart, "read", "MPU-6050 model (per tick)"),
+               (P.BaseServoPart, "before_tick", "base references + feed-forward"),
+               (P.DrivePart, "before_tick", "TMC4361A ramp plans"),
+               (R.Recorder, "tick", "recorder (per tick)"), (R.Recorder, "finish", "recorder finish"),
+               (T.Twin, "_check_stable", "stability check"), (F.RollPitchKalman, "step", NESTED))
+    with timed(targets, defaultdict(float)) as acc:
         r = run("boat", controller, duration_s=dur, baseline=False)
-    finally:
-        for obj, name, f in saved:
-            setattr(obj, name, f)
     total = r.metrics["wall_s"]
     out = {k: 1e3 * v / dur for k, v in sorted(acc.items(), key=lambda x: -x[1])}
     out["rest of the loop (Python per tick)"] = 1e3 * (total - sum(v for k, v in acc.items() if k != NESTED)) / dur
