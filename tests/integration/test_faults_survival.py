@@ -12,19 +12,6 @@ import pytest
 
 from twin.faults.campaign import RECOVERY_WINDOW_S, run_campaign
 
-SHORT_BOAT = """description = "boat, short still start (tests)"
-duration_s = 12.0
-[base]
-kind = "boat"
-start_still_s = 2.5
-fade_in_s = 2.0
-sea_state = 4
-wave_heading_deg = 90.0
-[mount]
-lever_arm_frd_m = [1.0, 0.0, -3.0]
-[desired]
-pitch_deg = -5.0
-"""
 #: kinds that broke a controller before its guards (an encoder NaN crashed predictive, a spike made thesis-ff slew
 #: at 200 deg/s, a restart re-ran the 2 s still calibration, which never completes at sea)
 KINDS = {"predictive": ("encoder_missing", "mcpu_restart"), "thesis-ff": ("encoder_spike", "mcpu_restart")}
@@ -32,10 +19,8 @@ SLEW_LIMIT_DPS = 200.0
 
 
 @pytest.fixture(scope="module")
-def scenario(tmp_path_factory):
-    p = tmp_path_factory.mktemp("faults") / "short-boat.toml"
-    p.write_text(SHORT_BOAT)
-    return str(p)
+def scenario(short_boat):
+    return short_boat                    # tests/conftest.py SHORT_BOAT_TOML
 
 
 @pytest.mark.parametrize("controller", ["predictive", "thesis-ff"])

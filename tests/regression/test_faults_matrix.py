@@ -15,20 +15,6 @@ from twin.faults.catalogue import fault_class, fault_kinds
 from twin.faults.thermal import thermal_calibration
 
 pytestmark = pytest.mark.slow
-#: the boat of scenarios/boat.toml with a 2.5 s still start and a 2 s fade-in (the faults at 6.5 s)
-SHORT_BOAT = """duration_s = 12.0
-[base]
-kind = "boat"
-start_still_s = 2.5
-fade_in_s = 2.0
-sea_state = 4
-wave_heading_deg = 90.0
-[mount]
-lever_arm_frd_m = [1.0, 0.0, -3.0]
-[desired]
-pitch_deg = -5.0
-"""
-
 #: (controller, kind) -> why it does not meet the target (docs/faults.md, "Limits")
 KNOWN_MISSES = {
     ("predictive", "imu_bias_step"): "the bias' integral stays: heading has no reference (eq. 4.29), and on this "
@@ -51,10 +37,8 @@ _cache: dict[str, list[dict]] = {}
 
 
 @pytest.fixture(scope="module")
-def scenario(tmp_path_factory):
-    p = tmp_path_factory.mktemp("matrix") / "short-boat.toml"
-    p.write_text(SHORT_BOAT)
-    return str(p)
+def scenario(short_boat):
+    return short_boat                    # tests/conftest.py SHORT_BOAT_TOML
 
 
 def _rows(scenario: str, controller: str) -> dict[str, dict]:
