@@ -1,4 +1,4 @@
-"""A refactor's behaviour check: the metrics of 30 runs (4 stabilization scenarios x 6 controllers, the thesis'
+"""A refactor's behaviour check: the metrics of 26 runs (4 stabilization scenarios x 6 controllers, the thesis'
 stacks, predictive and the oracle, plus two joint experiments; seed 3; wall-clock and provenance keys dropped) as
 one JSON file. Run it on two checkouts and compare the files byte for byte (cmp): a change that must not move the
 physics leaves them identical.
