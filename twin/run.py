@@ -424,8 +424,7 @@ def hold_baseline(scenario: Scenario | str | Path, *, duration_s: float | None =
     s = resolve_scenario(scenario, duration_s=duration_s, seed=seed, overrides=overrides)
     if not _needs_baseline(s, ""):
         return None
-    twin_o, _ = _split_overrides(s.overrides)
-    cfg = twin_config(s, twin_o)
+    cfg = scenario_twin_config(s)
     meta = {"scenario": s.name, "seed": s.seed, "duration_s": s.duration_s, "experiment": None}
     base = with_base_faults(s.make_base(), as_faults(s.faults, f"{s.name}: [[faults]]"))   # as run()'s own hold
     return _hold_los(s, cfg, base, meta, s.settle_s + min(DEFAULT_TRANSIENT_S, s.duration_s / 4))
