@@ -114,7 +114,7 @@ def bare_replay(cfg, s) -> tuple[float, bool]:
     u = np.array(controls)[None]
     d2 = mujoco.MjData(m)
     best, same = math.inf, False
-    for _ in range(2):
+    for _ in range(5):                   # best of five: one replay is ~0.35 s, short enough to catch a VM hiccup
         t0 = time.perf_counter()
         states, _ = rollout.rollout(m, d2, state0[None], u, control_spec=cspec, initial_warmstart=warm0[None])
         best = min(best, time.perf_counter() - t0)
@@ -166,7 +166,7 @@ def main() -> None:
     replay_s, res["bare_replay_identical"] = bare_replay(cfg, s)
     res["bare_rtf"] = rtf(DUR, replay_s)
     n, best = int(DUR / cfg.model.loop.physics_dt_s), math.inf
-    for _ in range(2):                                   # best of two, as the other figures of [1]
+    for _ in range(5):                                   # best of five, as the replay
         bare = Twin(cfg, s.make_base(), seed=0)
         t0 = time.perf_counter()
         mujoco.mj_step(bare.m, bare.d, n)
