@@ -28,13 +28,14 @@ model at construction, the first and last with the worst start tilt; a faster st
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any
 
 import numpy as np
 from scipy.optimize import brentq
 
+from controllers.calibration.gyro import GyroCorrection, GyroFit, fit_gyro, joint_rotation_increment
 from controllers.calibration.solver import DEFAULT_FREE, UNOBSERVABLE_ON_LEVEL_BASE, AccelCorrection, AccelFit, fit
 from controllers.core.rotations import R_body_from_chassis, R_body_from_ned, body_from_sensor, euler_from_R
 from controllers.core.units import DEG
@@ -72,6 +73,14 @@ class SweepSettings:
     * max_gyro_scatter_rad_s: ... and only if every dwell's mean gyro is this close to the bias. Assumption 1e-3
       rad/s (0.057 deg/s): 5x the largest of the 8 dwell means' deviations seen on the twin's still base (1.8e-4
       rad/s: 0.005 deg/s/sqrt(Hz) over 1 s, 6e-5 rad/s each); a base rocking 0.1 deg at 0.2 Hz gives 1.3e-3.
+    * gyro_sensitivity: also fit the gyro's sensitivity matrix (scale and cross-axis errors) from the moves
+      between the dwells (controllers/calibration/gyro.py) and remove it from every reading after the sweep.
+      Default True: the datasheet's +-3 % / +-2 % (PS-MPU-6000A sec. 6.1) over a 60 deg excursion of the camera
+      is up to 1.8 deg of attitude error, which the accelerometer corrects only with its 100 s.
+    * max_gyro_residual_rad: the gyro fit is applied only if the RMS residual of the moves' integrals is below it.
+      Assumption 2e-3 rad (0.11 deg): ~10x the twin's still base (docs/calibration.md: noise
+      0.005 deg/s/sqrt(Hz) over ~3 s windows, 1.5e-4 rad, and the trapezoid of a two-joint move); a base
+      rocking 0.1 deg during the sweep gives about that much.
     """
 
     enabled: bool = True
@@ -83,11 +92,14 @@ class SweepSettings:
     tilt_rate_rad_s: float = 1.5
     max_residual_mg: float = 1.0
     max_gyro_scatter_rad_s: float = 1e-3
+    gyro_sensitivity: bool = True
+    max_gyro_residual_rad: float = 2e-3
 
     def __post_init__(self) -> None:
         c = "SweepSettings"
-        if not isinstance(self.enabled, bool):
-            raise bad(c, "enabled", self.enabled, "true or false")
+        for name in ("enabled", "gyro_sensitivity"):
+            if not isinstance(getattr(self, name), bool):
+                raise bad(c, name, getattr(self, name), "true or false")
         poses = self.poses_rad
         ok = isinstance(poses, tuple) and all(isinstance(p, tuple) and len(p) == 2 for p in poses)
         if not ok:
@@ -95,7 +107,8 @@ class SweepSettings:
         for pan, tilt in poses:
             in_range(c, "poses_rad (pan offset)", pan, -4.0 * math.pi, 4.0 * math.pi)
             in_range(c, "poses_rad (tilt)", tilt, *TILT_RANGE_RAD)
-        for name in ("dwell_s", "pan_rate_rad_s", "tilt_rate_rad_s", "max_residual_mg", "max_gyro_scatter_rad_s"):
+        for name in ("dwell_s", "pan_rate_rad_s", "tilt_rate_rad_s", "max_residual_mg", "max_gyro_scatter_rad_s",
+                     "max_gyro_residual_rad"):
             positive(c, name, getattr(self, name))
         for name in ("settle_s", "final_dwell_s"):
             non_negative(c, name, getattr(self, name))
@@ -193,6 +206,18 @@ class _Pose:
     n_enc: int = 0
 
 
+@dataclass
+class _Move:
+    """A move window (move + settle, between two dwells): the gyro's sum of g dt and of dt, and the joints'
+    rotation integral from the encoders (controllers/calibration/gyro.py)."""
+
+    enc: tuple[float, float]
+    gyro_dt_sum: np.ndarray
+    dt_sum: float = 0.0
+    rotation: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    valid: bool = True
+
+
 class PowerOnCalibration:
     """The sweep's state machine (module doc). Per MCPU tick: :meth:`update` with the tick's samples, the encoders
     (pan unwrapped) and whether the chip models are at rest; then :attr:`goal` is where the joints should go (None
@@ -219,6 +244,10 @@ class PowerOnCalibration:
         self.t_phase_s = 0.0
         self.poses: list[_Pose] = []
         self._cur: _Pose | None = None
+        self.moves: list[_Move] = []
+        self._mv: _Move | None = None
+        self._t_last_sample: float | None = None
+        self._dt_sample: float | None = None
         self.done = False
         self.result: CalibrationResult | None = None
 
@@ -250,6 +279,10 @@ class PowerOnCalibration:
             self.t_start_s, self.start = float(t_s), dict(encoders)
             self.t_phase_s = float(t_s)
         s = self.s
+        if self.phase in ("move", "settle") and self._mv is not None:
+            self._accumulate_move(t_imu_s, gyro_rad_s, encoders)
+        else:
+            self._note_times(t_imu_s)
         if self.phase == "dwell":
             self._accumulate(t_imu_s, gyro_rad_s, accel_m_s2, encoders)
             last = self.segment == self.n_segments - 1
@@ -264,11 +297,45 @@ class PowerOnCalibration:
                     return
                 self.segment += 1
                 self.phase, self.t_phase_s = "move", float(t_s)
+                self._mv = _Move((float(encoders["pan"]), float(encoders["tilt"])), np.zeros(3))
         if self.phase == "move" and at_rest and t_s > self.t_phase_s:
             self.phase, self.t_phase_s = "settle", float(t_s)
         if self.phase == "settle" and t_s >= self.t_phase_s + s.settle_s - 1e-9:
             self.phase, self.t_phase_s = "dwell", float(t_s)
             self._cur = _Pose(np.zeros(3), np.zeros(3))
+            if self._mv is not None:
+                self.moves.append(self._mv)
+                self._mv = None
+
+    def _note_times(self, t_imu: np.ndarray) -> None:
+        t = np.asarray(t_imu, dtype=float)
+        if t.size:
+            if t.size > 1 and self._dt_sample is None:
+                self._dt_sample = float(np.median(np.diff(t)))
+            self._t_last_sample = float(t[-1])
+
+    def _accumulate_move(self, t_imu: np.ndarray, g: np.ndarray, enc: dict[str, float]) -> None:
+        """The chunk's rectangle sum of g dt (dt: the time since the previous sample, the first one of a window
+        counted from the last sample before it) and the joints' rotation since the last tick's encoders."""
+        mv = self._mv
+        t = np.asarray(t_imu, dtype=float)
+        g = np.asarray(g, dtype=float).reshape(-1, 3)
+        if t.size:
+            prev = self._t_last_sample if self._t_last_sample is not None else t[0] - (self._dt_sample or 0.0)
+            dt = np.diff(np.concatenate(([prev], t)))
+            self._note_times(t)
+            nominal = self._dt_sample or float(np.median(dt))
+            if not np.all(np.isfinite(g)) or np.any(dt > 1.5 * nominal) or np.any(dt <= 0.0):
+                mv.valid = False            # a lost or rejected sample while moving: the integral is not known
+            else:
+                mv.gyro_dt_sum += (g * dt[:, None]).sum(axis=0)
+                mv.dt_sum += float(dt.sum())
+        p, t_ = float(enc["pan"]), float(enc["tilt"])
+        if not (math.isfinite(p) and math.isfinite(t_)):
+            mv.valid = False
+            return
+        mv.rotation += joint_rotation_increment(mv.enc[0], mv.enc[1], p, t_)
+        mv.enc = (p, t_)
 
     def _accumulate(self, t_imu: np.ndarray, g: np.ndarray, a: np.ndarray, enc: dict[str, float]) -> None:
         cur = self._cur
@@ -304,6 +371,8 @@ class PowerOnCalibration:
             reason = f"residual {f.residual_rms_m_s2 / _MG:.2f} mg > {self.s.max_residual_mg} mg (did the base move?)"
         elif scatter > self.s.max_gyro_scatter_rad_s:
             reason = f"gyro scatter {scatter:.4f} rad/s > {self.s.max_gyro_scatter_rad_s} rad/s (did the base move?)"
+        s_gyro = self.s.gyro_sensitivity
+        gyro_fit, gyro_reason = self._fit_gyro(bias) if s_gyro else (None, None)
         # the camera's attitude at the last pose: the fitted chassis tilt, its heading such that the camera's
         # heading at the start pose is initial_yaw (eq. 4.29 starts at 0), then the joints (encoders)
         roll, pitch = f.base_tilt_rad
@@ -315,7 +384,29 @@ class PowerOnCalibration:
         self.result = CalibrationResult(applied=reason is None, reason=reason, fit=f, gyro_bias_sensor_rad_s=bias,
                                         gyro_scatter_rad_s=scatter, R_ned_body_end=R_end, end_s=t_s,
                                         start_s=self.t_start_s, budget_s=self.budget_s, samples=int(n.sum()),
-                                        poses_rad=poses)
+                                        poses_rad=poses, gyro_fit=gyro_fit,
+                                        gyro_applied=bool(s_gyro and reason is None and gyro_reason is None),
+                                        gyro_reason=gyro_reason if s_gyro else "gyro_sensitivity = false")
+
+    def _fit_gyro(self, bias: np.ndarray) -> tuple[GyroFit | None, str | None]:
+        """The gyro's sensitivity matrix from the valid move windows (controllers/calibration/gyro.py), and why
+        it is not applied (None: applied)."""
+        used = [m for m in self.moves if m.valid]
+        if len(used) < 3:
+            return None, f"{len(used)} valid moves (need >= 3)"
+        K = np.array([m.rotation for m in used])
+        G = np.array([m.gyro_dt_sum - bias * m.dt_sum for m in used])
+        f = fit_gyro(K, G)
+        if not f.full_rank:
+            return f, f"the moves excite {f.rank} of 3 gyro axes"
+        if f.residual_rms_rad > self.s.max_gyro_residual_rad:
+            return f, (f"gyro residual {f.residual_rms_rad / DEG:.3f} deg > {self.s.max_gyro_residual_rad / DEG:.3f}"
+                       " deg (did the base move?)")
+        try:
+            f.correction(bias)
+        except ValueError as e:   # validation.ParameterError: beyond MAX_SENSITIVITY_ERROR
+            return f, str(e)
+        return f, None
 
 
 @dataclass(frozen=True)
@@ -334,9 +425,18 @@ class CalibrationResult:
     budget_s: float | None = None
     samples: int = 0
     poses_rad: np.ndarray | None = None
+    gyro_fit: GyroFit | None = None
+    gyro_applied: bool = False
+    gyro_reason: str | None = None
 
     def correction(self) -> AccelCorrection | None:
         return self.fit.correction() if (self.applied and self.fit is not None) else None
+
+    def gyro_correction(self) -> GyroCorrection | None:
+        """The gyro's sensitivity correction, if the sweep and its gyro fit were both accepted."""
+        if not (self.applied and self.gyro_applied and self.gyro_fit is not None):
+            return None
+        return self.gyro_fit.correction(self.gyro_bias_sensor_rad_s)
 
     def gyro_bias_body_rad_s(self) -> np.ndarray:
         return body_from_sensor(self.gyro_bias_sensor_rad_s)
@@ -363,5 +463,13 @@ class CalibrationResult:
         if self.gyro_bias_sensor_rad_s is not None:
             out["gyro_bias_dps"] = [float(v) / DEG for v in self.gyro_bias_sensor_rad_s]
             out["gyro_scatter_dps"] = float(self.gyro_scatter_rad_s) / DEG
+        g = self.gyro_fit
+        out["gyro_sensitivity"] = {"applied": bool(self.applied and self.gyro_applied), "reason": self.gyro_reason}
+        if g is not None:
+            E = g.matrix - np.eye(3)
+            out["gyro_sensitivity"].update({
+                "moves": g.moves, "rank": g.rank, "residual_deg": g.residual_rms_rad / DEG,
+                "scale_error": [float(E[i, i]) for i in range(3)],
+                "cross_axis": [[None if i == j else float(E[i, j]) for j in range(3)] for i in range(3)]})
         return out
 

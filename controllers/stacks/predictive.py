@@ -257,7 +257,13 @@ class PredictiveStack:
         else:
             self._calib = self._make_calibration()
         self._cal_goal: tuple[int, dict[str, float]] | None = None
+        self._gyro_fix = self._gyro_correction()
         self._health_reset()
+
+    def _gyro_correction(self):
+        """The finished sweep's gyro sensitivity correction (controllers/calibration/gyro.py), or None."""
+        cal = self._calib
+        return cal.result.gyro_correction() if (cal is not None and cal.done and cal.result is not None) else None
 
     def _retain(self) -> dict:
         """What the MCU's retained RAM keeps of the chip models (module doc of controllers/core/health.py): the
@@ -425,6 +431,8 @@ class PredictiveStack:
             return self._calibration_step(imu, encoders, t_s)
         self._advance_models(t_s)
         imu, encoders = self._health_inputs(imu, encoders, t_s)
+        if self._gyro_fix is not None and len(imu):   # the sweep's gyro scale / cross-axis fit, after the guard
+            imu = ImuChunk(imu.t_s, self._gyro_fix.apply(imu.gyro_rad_s), imu.accel_m_s2, imu.temperature_c)
         cmd = self._step(imu, encoders, t_s)
         d = cmd.diagnostics
         return self._health_outputs(cmd, t_s, bool(d["calibrating"]), encoders.pan_rad)
@@ -585,6 +593,7 @@ class PredictiveStack:
             r = cal.result
             if r.applied:
                 self.estimator.start_calibrated(r.R_ned_body_end, r.gyro_bias_sensor_rad_s, r.correction())
+            self._gyro_fix = r.gyro_correction()
             diag["calibration_residual_mg"] = (r.fit.residual_rms_m_s2 / (1e-3 * STANDARD_GRAVITY_M_S2)
                                                if r.fit is not None else math.nan)
             self.history.clear()

@@ -48,3 +48,19 @@ def test_faults_are_recorded_per_kind(scenario):
     assert late[np.isclose(t, 6.6)][0] == 1.0 and late.sum() == 1.0   # 3 periods since the tick at 6.45 s
     assert r.meta["faults"][0]["kind"] == "tick_overrun"
     assert not math.isnan(r.diagnostics["health_tick_late"][-1])
+
+
+def test_predictive_follows_the_fast_turn_on_the_default_boat_with_its_gyro_calibration():
+    """base_fast_turn (300 deg/s, 160 deg) on the default boat, seed 0: the camera lags the turn by up to 60 deg,
+    so the gyro's scale and cross-axis errors (datasheet +-3 % / +-2 %) integrate into attitude error that the
+    accelerometer (tau 100 s) does not remove in 2 s; the power-on sweep's gyro fit (controllers/calibration/
+    gyro.py) removes them. Without it the same run is not back within 2 s (docs/faults.md, Limits)."""
+    rows = {}
+    for on in (True, False):
+        rows[on] = run_campaign("boat", "predictive", seed=0, kinds=("base_fast_turn",),
+                                overrides={"controller.calibration.gyro_sensitivity": on})[0]
+    r = rows[True]
+    assert r["finite"] and r["lost_steps"] == 0 and r["max_cmd_dps"] <= SLEW_LIMIT_DPS + 1e-9, r
+    assert r["recovery_s"] is not None and r["recovery_s"] <= RECOVERY_WINDOW_S, r
+    off = rows[False]["recovery_s"]
+    assert off is None or off > RECOVERY_WINDOW_S, rows[False]

@@ -52,6 +52,14 @@ def test_the_fit_is_the_unit_the_twin_drew(still_runs):
     fitted = off + (np.array([1.0, 0.0, 0.0]) + E_x) * 9.80665
     assert np.all(np.abs(fitted - (b + M[:, 0] * g)) < 0.5 * MG)
     np.testing.assert_allclose(rep["gyro_bias_dps"], np.degrees(u.gyro_bias_rad_s), atol=0.005)
+    # the gyro's sensitivity matrix (controllers/calibration/gyro.py) against the unit's drawn scale and
+    # cross-axis errors (twin/sensors/imu.py: g = b + diag(1 + s) (I + C) w): within 1e-3 per entry, a tenth of
+    # the drawn errors, 0.06 deg over a 60 deg excursion
+    g = rep["gyro_sensitivity"]
+    Mg = np.diag(1.0 + np.array(u.gyro_scale_error)) @ (np.eye(3) + np.array(u.gyro_cross_axis))
+    E = np.array([[g["scale_error"][i] if i == j else g["cross_axis"][i][j] for j in range(3)] for i in range(3)])
+    assert g["applied"] and g["rank"] == 3 and np.abs(Mg - np.eye(3)).max() > 5e-3
+    np.testing.assert_allclose(E, Mg - np.eye(3), atol=1e-3)
     assert 0.1 < rep["residual_mg"] < 1.0                # noise-level residual, not zero
 
 

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from controllers.calibration.gyro import GyroCorrection, fit_gyro, joint_rotation_increment
 from controllers.calibration.solver import (DEFAULT_FREE, PARAM_NAMES, UNOBSERVABLE_ON_LEVEL_BASE, AccelCorrection,
                                             fit, observability)
 from controllers.calibration.sweep import SweepSettings, move_target, sweep_budget_s
@@ -193,11 +194,12 @@ def test_a_move_lands_on_its_goal_at_rest(limits, goal, cruise):
 
 
 # ----------------------------------------------------------------------------------------------- the stack
-def _run_stack_on_a_perfect_plant(b, M, gyro_bias, base, start=(D(10.0), D(-5.0)), roll_rate=None):
+def _run_stack_on_a_perfect_plant(b, M, gyro_bias, base, start=(D(10.0), D(-5.0)), roll_rate=None, gyro_M=None):
     """The predictive stack's sweep closed over this file's plant: the chips execute its targets after 8 ms
     (RampModel), the encoders read the joints exactly, the IMU reads the forward model at 500 Hz (at rest: gravity;
     moving: the joint rates in the gyro, gravity at the instantaneous pose). ``base`` is (roll, pitch, yaw) or a
-    function of time giving it, with ``roll_rate`` its roll rate (a rocking base)."""
+    function of time giving it, with ``roll_rate`` its roll rate (a rocking base); ``gyro_M``: the gyro's
+    sensitivity matrix (g = bias + M w, sensor frame; default I)."""
     ctx = ControllerContext(period_s=0.05, drive_limits={"pan": PAN, "tilt": TILT}, command_latency_s=0.008)
     stack = make("predictive", ctx, {})
     stack.reset(0)
@@ -226,7 +228,7 @@ def _run_stack_on_a_perfect_plant(b, M, gyro_bias, base, start=(D(10.0), D(-5.0)
             if roll_rate is not None:
                 w_ch[:, 0] = [roll_rate(ti) for ti in ts]
             w_body = joints.apply(w_ch) + np.column_stack([np.zeros(ts.size), q[:, 3], np.zeros(ts.size)])
-            gyr = gyro_bias + w_body @ SENSOR_AXES_BODY.T
+            gyr = gyro_bias + (w_body @ SENSOR_AXES_BODY.T) @ (np.eye(3) if gyro_M is None else gyro_M).T
         for m in plant.values():
             m.advance_until(t)
         imu = ImuChunk(ts, gyr.reshape(-1, 3), np.asarray(acc).reshape(-1, 3))
@@ -306,3 +308,74 @@ def test_the_filter_uses_the_correction_on_every_later_sample():
             f.update(ImuChunk(t[i:i + 25], np.zeros((25, 3)), a[i:i + 25]))
         out[name] = math.degrees(Rotation.from_matrix(f.R_ned_body.T @ truth).magnitude())
     assert out["with"] < 1e-3 and out["without"] > 0.5, out
+
+
+# ----------------------------------------------------------------------------------------------- the gyro's matrix
+def a_gyro_unit(seed=11):
+    """A gyro of the datasheet's size (PS-MPU-6000A sec. 6.1: scale +-3 %, cross-axis +-2 %)."""
+    rng = np.random.default_rng(seed)
+    return np.eye(3) + rng.uniform(-0.02, 0.02, (3, 3)) + np.diag(rng.uniform(-0.03, 0.03, 3))
+
+
+@pytest.mark.parametrize("tilt", [D(-85.0), D(-5.0), D(15.0)])
+def test_a_one_joint_move_integrates_to_the_rotation_vector(tilt):
+    """For a move of one joint the body-fixed axis does not turn, so int w dt is the rotation vector of the
+    camera's relative rotation (scipy, this file's gimbal model), in sensor axes."""
+    for p0, p1, t0, t1 in ((D(30.0), D(200.0), tilt, tilt), (D(30.0), D(30.0), tilt, tilt + D(-40.0))):
+        rel = camera_rotation(p0, t0).inv() * camera_rotation(p1, t1)
+        k = joint_rotation_increment(p0, t0, p1, t1)
+        np.testing.assert_allclose(k, SENSOR_AXES_BODY @ rel.as_rotvec()[0], atol=1e-12)
+
+
+def test_fit_gyro_recovers_the_matrix_and_keeps_unexcited_columns_nominal():
+    M = a_gyro_unit()
+    rng = np.random.default_rng(2)
+    K = rng.normal(0.0, 2.0, (7, 3))
+    f = fit_gyro(K, K @ M.T)
+    assert f.full_rank and f.residual_rms_rad < 1e-12
+    np.testing.assert_allclose(f.matrix, M, atol=1e-12)
+    # tilt moves only (Y_s): the Y column is found, the X and Z columns keep the nominal (minimum norm)
+    Ky = np.outer([1.0, -0.7, 0.4], [0.0, 1.0, 0.0])
+    fy = fit_gyro(Ky, Ky @ M.T)
+    assert fy.rank == 1 and not fy.full_rank
+    np.testing.assert_allclose(fy.matrix[:, 1], M[:, 1], atol=1e-12)
+    np.testing.assert_allclose(fy.matrix[:, [0, 2]], np.eye(3)[:, [0, 2]], atol=1e-12)
+    with pytest.raises(ParameterError):
+        fit_gyro(K[:, :2], K[:, :2])
+
+
+def test_gyro_correction_inverts_the_error_model_and_validates():
+    M, b = a_gyro_unit(), np.radians([0.4, -0.2, 0.3])
+    w = np.random.default_rng(4).normal(0.0, 1.0, (50, 3))
+    c = GyroCorrection.from_arrays(np.linalg.inv(M), b)
+    np.testing.assert_allclose(c.apply(b + w @ M.T), w + b, atol=1e-12)    # the offset stays for the filter
+    with pytest.raises(ParameterError):
+        GyroCorrection.from_arrays(np.eye(3) * 1.5, b)
+
+
+@pytest.mark.parametrize("start_tilt", [D(-5.0), D(-40.0), D(18.0), D(-85.0)])
+def test_the_stacks_sweep_finds_the_gyros_matrix_and_corrects_with_it(start_tilt):
+    """The sweep closed over the perfect plant with a gyro of datasheet-size errors: the fitted M within 1e-3 of
+    the truth per entry (a tenth of the errors; 0.06 deg over a 60 deg excursion; what remains is the trapezoid of
+    the return move, where pan and tilt move together, at the 20 Hz encoder ticks) and the stack's readings after
+    the sweep corrected by it."""
+    b, M = a_unit(seed=8)
+    Mg, gyro_bias = a_gyro_unit(), np.radians([0.5, -0.3, 0.2])
+    stack, _, _ = _run_stack_on_a_perfect_plant(b, M, gyro_bias, (D(1.5), D(-2.0), 0.0), gyro_M=Mg,
+                                                start=(D(10.0), start_tilt))
+    rep = stack.calibration_report()
+    g = rep["gyro_sensitivity"]
+    assert rep["applied"] and g["applied"] and g["rank"] == 3 and g["moves"] == 7
+    E = np.array([[g["scale_error"][i] if i == j else g["cross_axis"][i][j] for j in range(3)] for i in range(3)])
+    np.testing.assert_allclose(E, Mg - np.eye(3), atol=1e-3)
+    w = np.radians([[30.0, -80.0, 150.0]])
+    np.testing.assert_allclose(stack._gyro_fix.apply(gyro_bias + w @ Mg.T), gyro_bias + w, atol=D(0.2))
+
+
+def test_a_rocking_base_refuses_the_gyro_fit_too():
+    """0.1 deg of roll at 0.2 Hz (the quay above): the sweep is refused, and with it the gyro's correction."""
+    b, M = a_unit(seed=8)
+    w = 2 * math.pi * 0.2
+    stack, _, _ = _run_stack_on_a_perfect_plant(b, M, np.zeros(3), lambda t: (D(0.1) * math.sin(w * t), 0.0, 0.0),
+                                                roll_rate=lambda t: D(0.1) * w * math.cos(w * t), gyro_M=a_gyro_unit())
+    assert stack.calibration_report()["applied"] is False and stack._gyro_fix is None
