@@ -646,7 +646,11 @@ def cmd_faults(a: argparse.Namespace) -> int:
     if unknown:
         raise UserError(f"--kinds: unknown fault kind {unknown[0]!r}; available: {', '.join(fault_kinds())}")
     say = (lambda k: None) if a.quiet else (lambda k: print(f"  {k} ...", file=sys.stderr, flush=True))
-    overrides = {}
+    from controllers.core.overrides import parse_assignment
+    overrides = _collect_sets(parse_assignment(x) for x in a.set or [])
+    if "faults" in overrides:
+        raise UserError("--set faults=...: the campaign injects each kind alone (--kinds chooses them); `ptz-twin run"
+                        " --set faults=...` runs a fault list")
     if a.thermal_calibration:                 # the unit's gyro tempco from a still temperature sweep (docs/faults.md)
         if a.controller != "predictive":
             raise UserError(f"--thermal-calibration: only the predictive stack compensates the gyro's temperature; "
@@ -654,13 +658,12 @@ def cmd_faults(a: argparse.Namespace) -> int:
         from twin.faults.thermal import thermal_calibration
         from twin.run import resolve_scenario, scenario_twin_config
         imu = scenario_twin_config(resolve_scenario(a.scenario, seed=a.seed)).imu   # the scenario's own unit
-        overrides = {"controller.predictive.gyro_tempco_sensor_rad_s_per_c":
-                     list(thermal_calibration(imu, seed=a.seed))}
+        overrides["controller.predictive.gyro_tempco_sensor_rad_s_per_c"] = list(thermal_calibration(imu, seed=a.seed))
     try:
         rows = campaign.run_campaign(a.scenario, a.controller, seed=a.seed, kinds=kinds, start_s=a.start,
                                      progress=say, jobs=a.jobs, overrides=overrides)
     except SimulationUnstableError as e:      # the fault-free run itself
-        raise UserError(_unstable_message(e, {})) from None
+        raise UserError(_unstable_message(e, overrides)) from None
     paths = campaign.write(rows, out)
     print(campaign.table(rows), end="")
     print(f"ptz-twin faults  ->  {paths['json']}")
@@ -727,6 +730,8 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--jobs", type=int, default=1, help="parallel processes for the faulted runs (default 1)")
     f.add_argument("--out", help="output folder (default runs/faults-<controller>-<time>/)")
     f.add_argument("--quiet", action="store_true", help="no progress lines")
+    f.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a parameter of every run, as for "
+                   "`ptz-twin run`, e.g. --set controller.calibration.gyro_sensitivity=false")
     f.add_argument("--thermal-calibration", action="store_true",
                    help="predictive with its unit's gyro temperature coefficient (a factory thermal calibration)")
     f.set_defaults(func=cmd_faults)

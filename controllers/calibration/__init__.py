@@ -7,6 +7,8 @@ scale errors. Driving the gimbal through a few poses separates the sensor-fixed 
 * :mod:`controllers.calibration.solver`: the measurement model, its Jacobian and observability (which terms the
   poses can separate, and which no pose of this gimbal on a level base can), the Gauss-Newton least-squares fit,
   and the correction the attitude filter applies (:class:`~controllers.calibration.solver.AccelCorrection`).
+* :mod:`controllers.calibration.gyro`: the gyro's sensitivity matrix (scale and cross-axis errors) from the sweep's
+  joint moves (the gyro's integral over each move against the encoders' rotation), and its correction.
 * :mod:`controllers.calibration.sweep`: the sweep the MCPU runs (poses, settle and averaging windows, the
   timeline), the joint moves on the TMC4361A model, and the per-pose averaging of accelerometer, gyro and encoders.
 

@@ -21,7 +21,7 @@ camera frame): exact for a move of one joint (the tilt held while the pan moves,
 order in the tick's step for a move of both.
 
 Observability: a tilt move gives M's Y_s column; a pan move at tilt t gives M a(t), with a(t) turning in the
-X_s-Z_s plane as the tilt changes (X_s at tilt 0, Z_s at tilt -90 deg). The default sweep pans by 180 deg at
+X_s-Z_s plane as the tilt changes (-X_s at tilt 0, the camera's down; Z_s at tilt -90 deg, the optical axis). The default sweep pans by 180 deg at
 tilt -85 deg and pans back while it tilts from +15 deg to the start tilt: three independent directions unless
 the start tilt is within a few degrees of -85 deg. :func:`fit_gyro` solves ``E_g`` in the minimum-norm sense
 (lstsq on ``G - K``), so a direction the moves do not excite keeps its nominal (zero) error instead of a wild

@@ -11,7 +11,8 @@ tick before the landing would pass it, the rate whose stop lands on it (:func:`m
 reached when both chip models are at rest; *settle* then waits for the belts, the stepper's load angle and the
 accelerometer's DLPF (4.9 ms group delay at DLPF_CFG 3), and *dwell* averages every accelerometer and gyro sample
 and every encoder reading in its window. The fit (:mod:`controllers.calibration.solver`) uses the pose means with
-the encoders as the known joint angles; the gyro bias is the sample-weighted mean of the dwell means (the base
+the encoders as the known joint angles; the windows between the dwells (move + settle) give the gyro's
+sensitivity matrix (:mod:`controllers.calibration.gyro`: its integral against the encoders' rotation); the gyro bias is the sample-weighted mean of the dwell means (the base
 and the joints at rest: the true rate is zero; the Earth's rate, 0.004 deg/s, is below the twin's and is not
 modelled by it).
 
@@ -78,9 +79,9 @@ class SweepSettings:
       Default True: the datasheet's +-3 % / +-2 % (PS-MPU-6000A sec. 6.1) over a 60 deg excursion of the camera
       is up to 1.8 deg of attitude error, which the accelerometer corrects only with its 100 s.
     * max_gyro_residual_rad: the gyro fit is applied only if the RMS residual of the moves' integrals is below it.
-      Assumption 2e-3 rad (0.11 deg): ~10x the twin's still base (docs/calibration.md: noise
-      0.005 deg/s/sqrt(Hz) over ~3 s windows, 1.5e-4 rad, and the trapezoid of a two-joint move); a base
-      rocking 0.1 deg during the sweep gives about that much.
+      Assumption 2e-3 rad (0.11 deg): 20x the 0.004-0.006 deg (7e-5 - 1.1e-4 rad) measured on the twin's still
+      base (seeds 0, 3, 7; docs/calibration.md), which the noise explains (0.005 deg/s/sqrt(Hz) over ~3 s
+      windows: 0.009 deg); a base rocking 0.1 deg at 0.2 Hz turns the camera by ~0.2 deg per window.
     """
 
     enabled: bool = True

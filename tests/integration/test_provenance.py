@@ -181,3 +181,20 @@ def test_thermal_calibration_of_the_scenarios_own_unit(tmp_path, monkeypatch):
     assert seen["seed"] == 3 and seen["imu"].gyro_bias_tempco_std_dps_per_c == 0.1
     assert seen["overrides"]["controller.predictive.gyro_tempco_sensor_rad_s_per_c"] == list(real(seen["imu"], seed=3))
     assert list(real(seen["imu"], seed=3)) != list(real(None, seed=3))      # the default unit would differ
+
+
+def test_faults_set_reaches_every_run_and_refuses_a_fault_list(tmp_path, monkeypatch, capsys):
+    """`ptz-twin faults --set K=V` passes the override to the campaign (every run); `--set faults=...` is refused
+    with one line and exit 2 (the campaign injects each kind alone), before any run and with nothing written."""
+    import twin.faults.campaign as campaign
+    seen = {}
+    monkeypatch.setattr(campaign, "run_campaign", lambda *a, **k: (seen.update(overrides=k["overrides"]), [])[1])
+    monkeypatch.setattr(campaign, "write", lambda rows, out: {"json": out / "faults.json"})
+    monkeypatch.setattr(campaign, "table", lambda rows: "")
+    cli.main(["faults", "--kinds", "base_fast_turn", "--set", "controller.calibration.gyro_sensitivity=false",
+              "--out", str(tmp_path / "f")])
+    assert seen["overrides"] == {"controller.calibration.gyro_sensitivity": False}
+    seen.clear()
+    assert cli.main(["faults", "--set", "faults=[]", "--out", str(tmp_path / "g")]) == cli.EXIT_USAGE
+    assert not seen and not (tmp_path / "g").exists()
+    assert "--set faults=...: the campaign injects each kind alone" in capsys.readouterr().err
