@@ -18,6 +18,14 @@ Per 500 Hz sample (sec. 8.4) the gyro is bias-corrected, turned into FRD rates (
 and into Euler rates with eq. 4.7 using the *previous* estimate (Fig. 4.3); roll and pitch are fused with the
 accelerometer angles by the Kalman filter (eqs 4.23-4.27) or the complementary filter (eq. 4.15), and yaw is
 integrated (eq. 4.29).
+
+Acceleration rejection (beyond the thesis; off by default, so the thesis' stack is unchanged; ``thesis-ff`` turns
+it on, controllers/stacks/feedforward.py): :class:`AccelRejectionSettings`. The thesis' filters correct every
+sample toward the accelerometer angles; a turn, a slam or a shock makes those angles wrong by tens of degrees for
+a second (a 300 deg/s turn of the 1 m / 3 m mast: the accelerometer's inclination is 18-70 deg off, docs/faults.md),
+and one second of that at the Kalman's gain leaves a 16 deg tilt error that decays with 4.4 s. With rejection a
+sample only corrects (eq. 4.27) when the accelerometer's inclination is within a threshold of the gyro-predicted one
+(xioTechnologies/Fusion's acceleration rejection); otherwise the filter only predicts (eq. 4.25).
 """
 from __future__ import annotations
 
@@ -71,6 +79,88 @@ class YawSettings:
 
 
 @dataclass(frozen=True)
+class AccelRejectionSettings:
+    """Skip the accelerometer correction while its inclination disagrees with the gyro's (module doc).
+
+    * enabled: False keeps the thesis' filters (every sample corrects, eqs 4.15 / 4.27).
+    * inclination_error_rad: the gate, the angle between the specific force measured and the one the gyro-predicted
+      roll/pitch expect (eqs 4.10-4.11 inverted). 10 deg is Fusion's recommended ``accelerationRejection``
+      (xioTechnologies/Fusion README, "Algorithm settings"); measured fault-free with thesis-ff (seed 3: boat,
+      boat-abeam 20 s, shakespear, robot-arm 15 s; boat seed 0 60 s) the largest per-sample angle is 7.7 deg (the
+      mast's lever-arm accelerations at sea), so the gate never closes in those runs.
+    * recovery_trigger_s: Fusion's recovery trigger (5 s, the same README): each rejected sample adds its dt to a
+      trigger, each accepted one subtracts 9 dt (clamped to [0, recovery_trigger_s]); when it reaches
+      recovery_trigger_s (the gate closed for > 90 % of the samples for about that long) every sample corrects
+      until it is back at 0, so a gyro-only estimate that went wrong by more than the gate (a saturated gyro) is
+      pulled back and rejection can never last for ever.
+    * reject_repeated: a sample whose three accelerometer values equal the previous sample's is not a new
+      measurement (controllers/core/health.py ImuGuard holds the last good acceleration through a shock); it does
+      not correct. Assumption: with 6 mg of noise per sample (25 LSB at +-8 g) three equal axes by chance are
+      ~1e-6 per sample.
+    """
+
+    enabled: bool = False
+    inclination_error_rad: float = math.radians(10.0)
+    recovery_trigger_s: float = 5.0
+    reject_repeated: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("enabled", "reject_repeated"):
+            if not isinstance(getattr(self, name), bool):
+                raise bad("AccelRejectionSettings", name, getattr(self, name), "True or False")
+        v = self.inclination_error_rad
+        if not (isinstance(v, (int, float)) and 0.0 < v <= math.pi):
+            raise bad("AccelRejectionSettings", "inclination_error_rad", v, "an angle in (0, pi] rad")
+        _check_positive(self, ("recovery_trigger_s",))
+
+
+class AccelRejection:
+    """The gate and Fusion's recovery trigger of :class:`AccelRejectionSettings`, one decision per sample."""
+
+    #: Fusion's ratio: an accepted sample lowers the trigger 9x as much as a rejected one raises it
+    RECOVERY_DECREMENT = 9.0
+
+    def __init__(self, settings: AccelRejectionSettings) -> None:
+        self.s = settings
+        self._cos_gate = math.cos(settings.inclination_error_rad)
+        self.reset()
+
+    def reset(self) -> None:
+        self.trigger_s = 0.0
+        self.recovering = False
+        self.rejected = self.repeated = 0
+        self._prev: tuple[float, float, float] | None = None
+        self.error_rad = 0.0
+
+    def accept(self, roll_rad: float, pitch_rad: float, ax: float, ay: float, az: float, dt_s: float) -> bool:
+        """True if the sample (X_s, Y_s, Z_s specific force) may correct roll/pitch predicted as given [rad]."""
+        s, prev = self.s, self._prev
+        self._prev = (ax, ay, az)
+        if s.reject_repeated and prev is not None and prev[0] == ax and prev[1] == ay and prev[2] == az:
+            self.repeated += 1
+            return False
+        n = math.sqrt(ax * ax + ay * ay + az * az)
+        if not n > 0.0:
+            self.rejected += 1
+            return False
+        # the specific force the predicted attitude expects, (X_s, Y_s, Z_s) / g (module doc, eqs 4.10-4.11)
+        ct = math.cos(pitch_rad)
+        c = (ax * ct * math.cos(roll_rad) - ay * ct * math.sin(roll_rad) + az * math.sin(pitch_rad)) / n
+        self.error_rad = math.acos(min(1.0, max(-1.0, c)))
+        inside = c >= self._cos_gate
+        self.trigger_s += -self.RECOVERY_DECREMENT * dt_s if inside else dt_s
+        self.trigger_s = min(max(self.trigger_s, 0.0), s.recovery_trigger_s)
+        if self.trigger_s >= s.recovery_trigger_s:
+            self.recovering = True
+        elif self.trigger_s <= 0.0:
+            self.recovering = False
+        if inside or self.recovering:
+            return True
+        self.rejected += 1
+        return False
+
+
+@dataclass(frozen=True)
 class EstimatorSettings:
     """Everything the attitude estimator needs. Full scales are the Axis defaults of sec. 3.3."""
 
@@ -87,6 +177,8 @@ class EstimatorSettings:
     accel_full_scale_m_s2: float = 8.0 * STANDARD_GRAVITY_M_S2
     #: start roll/pitch from the first sample's accelerometer angles instead of 0 (Fig. 4.7 starts at 0).
     init_from_accel: bool = True
+    #: beyond the thesis, off by default: skip the accelerometer correction while it disagrees (module doc)
+    accel_rejection: AccelRejectionSettings = field(default_factory=AccelRejectionSettings)
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -94,7 +186,7 @@ class EstimatorSettings:
         if not isinstance(self.init_from_accel, bool):
             raise bad("EstimatorSettings", "init_from_accel", self.init_from_accel, "True or False")
         for name, cls in (("kalman", KalmanSettings), ("complementary", ComplementarySettings),
-                          ("yaw", YawSettings)):
+                          ("yaw", YawSettings), ("accel_rejection", AccelRejectionSettings)):
             if not isinstance(getattr(self, name), cls):
                 raise bad("EstimatorSettings", name, getattr(self, name), f"a {cls.__name__}")
         _check_positive(self, ("sample_period_s", "max_sample_gap_s", "gyro_full_scale_rad_s",
@@ -119,6 +211,7 @@ class AttitudeEstimator:
         self._cf_pitch = ComplementaryFilter(s.complementary)
         self._g_lim = s.gyro_full_scale_rad_s * SATURATION_FRACTION
         self._a_lim = s.accel_full_scale_m_s2 * SATURATION_FRACTION
+        self._rejection = AccelRejection(s.accel_rejection) if s.accel_rejection.enabled else None
         self.reset()
 
     def reset(self) -> None:
@@ -141,6 +234,8 @@ class AttitudeEstimator:
         self._win_sum = [0.0, 0.0, 0.0]
         self._all_n = 0
         self._all_sum = [0.0, 0.0, 0.0]
+        if self._rejection is not None:
+            self._rejection.reset()
 
     # ------------------------------------------------------------------ per chunk / per sample
     def process(self, imu: ImuChunk) -> int:
@@ -189,16 +284,27 @@ class AttitudeEstimator:
         roll_rate = p + qr * math.sin(self.pitch_rad) / ct
         pitch_rate = q * cf - r * sf
         self.yaw_rate_rad_s = qr / ct
-        kal = self._kalman
+        kal, rej = self._kalman, self._rejection
+        correct = rej is None or self.calibrating or rej.accept(
+            self.roll_rad + (roll_rate - self.roll_bias_rad_s) * dt,       # eq. 4.25's prediction
+            self.pitch_rad + (pitch_rate - self.pitch_bias_rad_s) * dt, ax, ay, az, dt)
         if kal is not None:
             kal.set_dt(dt)
-            kal.step(roll_rate, pitch_rate, roll_acc, pitch_acc, ct)
+            if correct:
+                kal.step(roll_rate, pitch_rate, roll_acc, pitch_acc, ct)
+            else:                                       # eq. 4.25 only: the gyro carries the angles
+                u = kal._u
+                u[0, 0], u[1, 0] = roll_rate, pitch_rate
+                kal.kf.predict(u=u)
             x = kal.kf.x
             self.roll_rad, self.roll_bias_rad_s = float(x[0, 0]), float(x[1, 0])
             self.pitch_rad, self.pitch_bias_rad_s = float(x[2, 0]), float(x[3, 0])
-        else:
+        elif correct:
             self.roll_rad = self._cf_roll.step(roll_rate, roll_acc, dt)
             self.pitch_rad = self._cf_pitch.step(pitch_rate, pitch_acc, dt)
+        else:                                           # eq. 4.15 with alpha = 1
+            self.roll_rad = self._cf_roll.angle_rad = self.roll_rad + roll_rate * dt
+            self.pitch_rad = self._cf_pitch.angle_rad = self.pitch_rad + pitch_rate * dt
         if not self.calibrating:  # eq. 4.29; held at its initial value during the calibration
             self.yaw_rad += self.yaw_rate_rad_s * dt
 
@@ -259,10 +365,14 @@ class AttitudeEstimator:
                "filter_resets")
     KALMAN_SIGNALS = ("roll_innovation_rad", "pitch_innovation_rad", "roll_var_rad2", "pitch_var_rad2",
                       "roll_bias_var_rad2_s2", "pitch_bias_var_rad2_s2")
+    #: with acceleration rejection on: the counts of skipped corrections, the trigger, the last sample's error
+    REJECTION_SIGNALS = ("accel_rejected_samples", "accel_repeated_samples", "accel_recovery_trigger_s",
+                         "accel_recovering", "accel_inclination_error_rad")
 
     @property
     def signals(self) -> tuple[str, ...]:
-        return self.SIGNALS + (self.KALMAN_SIGNALS if self._kalman is not None else ())
+        return (self.SIGNALS + (self.KALMAN_SIGNALS if self._kalman is not None else ())
+                + (self.REJECTION_SIGNALS if self._rejection is not None else ()))
 
     def diagnostics(self) -> dict[str, float]:
         """Estimates and internal states (floats, unit-named) for plotting: the keys of :attr:`signals`."""
@@ -282,4 +392,9 @@ class AttitudeEstimator:
             d["roll_innovation_rad"], d["pitch_innovation_rad"] = float(kf.y[0, 0]), float(kf.y[1, 0])
             d["roll_var_rad2"], d["pitch_var_rad2"] = float(kf.P[0, 0]), float(kf.P[2, 2])
             d["roll_bias_var_rad2_s2"], d["pitch_bias_var_rad2_s2"] = float(kf.P[1, 1]), float(kf.P[3, 3])
+        rej = self._rejection
+        if rej is not None:
+            d["accel_rejected_samples"], d["accel_repeated_samples"] = float(rej.rejected), float(rej.repeated)
+            d["accel_recovery_trigger_s"], d["accel_recovering"] = rej.trigger_s, float(rej.recovering)
+            d["accel_inclination_error_rad"] = rej.error_rad
         return d

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field, replace
 
 from controllers.core import health
 from controllers.core.interface import Command, EncoderReading, ImuChunk
+from controllers.estimation.attitude import AccelRejectionSettings, EstimatorSettings
 from controllers.loops.pid import PidSettings, pan_pid_settings, tilt_pid_settings
 from controllers.stacks.thesis import ThesisStack, ThesisStackConfig, _desired_config
 from controllers.core.overrides import apply_overrides
@@ -61,8 +62,15 @@ def _slew_limited(settings_fn):
     return lambda: replace(settings_fn(), output_limit_rad_s=SLEW_LIMIT_RAD_S)
 
 
+def _rejecting_estimator() -> EstimatorSettings:
+    """The thesis' estimator with acceleration rejection (controllers/estimation/attitude.py AccelRejectionSettings):
+    a fast turn or a slam no longer drags the tilt estimate toward the accelerometer's wrong inclination."""
+    return EstimatorSettings(accel_rejection=AccelRejectionSettings(enabled=True))
+
+
 @dataclass(frozen=True)
 class FeedforwardStackConfig(ThesisStackConfig):
+    estimator: EstimatorSettings = field(default_factory=_rejecting_estimator)
     pan_pid: PidSettings = field(default_factory=_slew_limited(pan_pid_settings))
     tilt_pid: PidSettings = field(default_factory=_slew_limited(tilt_pid_settings))
     feedforward: FeedforwardSettings = field(default_factory=FeedforwardSettings)
