@@ -16,6 +16,7 @@ tau_filter_s) because the reference carries the estimator's noise. Everything el
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field, replace
 
 from controllers.core import health
@@ -27,6 +28,8 @@ from controllers.core.overrides import apply_overrides
 from controllers.core.validation import ParameterError, bad
 from controllers.registry import ControllerContext, register
 from controllers.eis.eis import MidRanging, MidRangingSettings
+from controllers.models.ramp_inversion import RampModel
+from controllers.models.tmc4361a import RampLimits
 
 
 
@@ -77,15 +80,83 @@ class FeedforwardStackConfig(ThesisStackConfig):
     #: the EIS's crop offset drives the references (controllers/eis/eis.py MidRanging, thesis Fig. 8.5)
     mid_ranging: bool = False
     mid_ranging_settings: MidRangingSettings = field(default_factory=MidRangingSettings)
+    #: {"pan": RampLimits, "tilt": RampLimits}: the TMC4361A registers the firmware writes (ControllerContext
+    #: drive_limits, the registry fills them in). Given, the encoder guard predicts each reading with the chips' S-ramps
+    #: (:class:`ChipModels`); None: the last reading plus the commanded rate (no ramp, no latency).
+    drive_limits: dict | None = None
+    #: the MCPU -> chip (I2C) latency [s] the chip models apply to each command (ControllerContext
+    #: command_latency_s; 8 ms: twin model.drive.command_latency_s)
+    command_latency_s: float = 0.008
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        d = self.drive_limits
+        if d is not None and not (isinstance(d, dict) and set(d) == {"pan", "tilt"}
+                                  and all(isinstance(v, RampLimits) for v in d.values())):
+            raise bad("FeedforwardStackConfig", "drive_limits", d, "None or {'pan': RampLimits, 'tilt': RampLimits}")
+        v = self.command_latency_s
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and 0.0 <= v < self.pan_pid.h_s):
+            raise bad("FeedforwardStackConfig", "command_latency_s", v, f"a number in [0, {self.pan_pid.h_s}) s")
         if not isinstance(self.mid_ranging, bool) or not isinstance(self.mid_ranging_settings, MidRangingSettings):
             raise ParameterError(f"FeedforwardStackConfig.mid_ranging = {self.mid_ranging!r} is not allowed; "
                                  "expected true or false (and mid_ranging_settings a MidRangingSettings)")
         if not isinstance(self.feedforward, FeedforwardSettings):
             raise ParameterError(f"FeedforwardStackConfig.feedforward = {self.feedforward!r} is not allowed; "
                              "expected a FeedforwardSettings")
+
+
+class ChipModels:
+    """The two TMC4361A chips as thesis-ff commands them: each velocity target reaches its chip ``latency_s`` after
+    the tick that sent it, and the chip's S-ramp (thesis ch. 7, eqs 7.9-7.14; controllers/models/ramp_inversion.py
+    RampModel) carries the axis toward it. :meth:`moved` is how far the ramps carried each axis since the previous
+    tick: the encoder guard's prediction is the last accepted reading plus that. Without it (the last reading plus
+    the commanded rate) a fast slew's ramp lag (AMAX ~ 1000 deg/s^2: 0.2 s from +100 to -100 deg/s, ~10 deg of
+    position) looked like a bad reading: after the 300 deg/s turn the guard rejected true readings for up to 3
+    ticks in a row and the pan oscillated for 1.5 s (38 deg of LOS error, docs/faults.md)."""
+
+    AXES = ("pan", "tilt")
+
+    def __init__(self, limits: dict, latency_s: float) -> None:
+        self.limits, self.latency_s = limits, float(latency_s)
+        self.models: dict[str, RampModel] | None = None      # built at the first tick (the chips at rest)
+        self.pending: deque = deque()                         # (arrival time, pan target, tilt target)
+        self.x_prev: dict[str, float] = {}
+
+    def _advance(self, t_s: float) -> None:
+        m = self.models
+        while self.pending and self.pending[0][0] <= t_s:
+            t_a, vp, vt = self.pending.popleft()
+            for a, v in zip(self.AXES, (vp, vt)):
+                m[a].advance_until(t_a)
+                m[a].set_target(v)
+        for a in self.AXES:
+            m[a].advance_until(t_s)
+
+    def moved(self, t_s: float) -> dict[str, float]:
+        """{axis: displacement [rad] of the ramps from the previous call to ``t_s``} (0 at the first call)."""
+        if self.models is None:
+            self.models = {a: RampModel(self.limits[a]) for a in self.AXES}
+            for m in self.models.values():
+                m.t = t_s
+        self._advance(t_s)
+        x = {a: self.models[a].x for a in self.AXES}
+        out = {a: x[a] - self.x_prev.get(a, x[a]) for a in self.AXES}
+        self.x_prev = x
+        return out
+
+    def command(self, t_s: float, pan_rad_s: float, tilt_rad_s: float) -> None:
+        """The targets sent in the tick at ``t_s`` (they arrive ``latency_s`` later)."""
+        self.pending.append((t_s + self.latency_s, float(pan_rad_s), float(tilt_rad_s)))
+
+    def state(self) -> dict:
+        """A copy for the retained state (the chips keep their last target through an MCPU restart)."""
+        return {"models": None if self.models is None else {a: RampModel.from_model(m) for a, m in
+                                                             self.models.items()},
+                "pending": list(self.pending), "x_prev": dict(self.x_prev)}
+
+    def restore(self, st: dict) -> None:
+        self.models = None if st["models"] is None else {a: RampModel.from_model(m) for a, m in st["models"].items()}
+        self.pending, self.x_prev = deque(st["pending"]), dict(st["x_prev"])
 
 
 class RateFilter:
@@ -170,6 +241,11 @@ class FeedforwardStack(ThesisStack):
         self._resid = health.ResidualMonitor(self.period_s)
         self._temp.t_ref_c = self.retained.temperature_ref_c
         self._u_prev = self._u_prev2 = (0.0, 0.0)
+        c = self.config
+        self._chips = ChipModels(c.drive_limits, c.command_latency_s) if c.drive_limits is not None else None
+        st = self.retained.stack_state
+        if self._chips is not None and st is not None and "chips" in st:
+            self._chips.restore(st["chips"])       # the chips kept moving toward their last targets
 
     def step(self, imu: ImuChunk, encoders: EncoderReading, t_s: float) -> Command:
         """The thesis' tick on guarded inputs (module doc of controllers/core/health.py)."""
@@ -179,10 +255,11 @@ class FeedforwardStack(ThesisStack):
         imu = self._imu_guard.filter(self._temp.correct(imu))
         self.retained.temperature_ref_c = self._temp.t_ref_c
         pred, extra = {"pan": math.nan, "tilt": math.nan}, {}
+        moved = self._chips.moved(t_s) if self._chips is not None else None
         for i, a in enumerate(("pan", "tilt")):
             last = self._enc_guard.accepted[a]
-            if last is not None:            # the last accepted reading moved at the commanded rate
-                pred[a] = last + self._u_prev[i] * dt
+            if last is not None:            # the last accepted reading moved as the chips' ramps (or the command)
+                pred[a] = last + (moved[a] if moved is not None else self._u_prev[i] * dt)
                 extra[a] = abs(self._u_prev[i] - self._u_prev2[i]) * dt
         resid = {a: health._diff(float(getattr(encoders, f"{a}_rad")), pred[a], a == "pan") for a in pred
                  if math.isfinite(pred[a])}
@@ -213,6 +290,9 @@ class FeedforwardStack(ThesisStack):
         d["health_imu_filled_samples"] = float(self._imu_guard.filled)
         self._restart_flag = False
         self._u_prev2, self._u_prev = self._u_prev, (cmd.pan_rate_rad_s, cmd.tilt_rate_rad_s)
+        if self._chips is not None:
+            self._chips.command(t_s, cmd.pan_rate_rad_s, cmd.tilt_rate_rad_s)
+            self.retained.stack_state = {"chips": self._chips.state()}
         return cmd
 
     def _hold(self) -> tuple[float, float]:
@@ -242,4 +322,7 @@ def _clip(u: float, limit: float) -> float:
 
 @register("thesis-ff", "beyond the thesis: the same stack + reference velocity feed-forward and dead-time prediction")
 def _make(ctx: ControllerContext, overrides: dict) -> FeedforwardStack:
-    return FeedforwardStack(apply_overrides(_desired_config(FeedforwardStackConfig, ctx), overrides))
+    cfg = _desired_config(FeedforwardStackConfig, ctx)
+    if ctx.drive_limits is not None:
+        cfg = replace(cfg, drive_limits=dict(ctx.drive_limits), command_latency_s=ctx.command_latency_s)
+    return FeedforwardStack(apply_overrides(cfg, overrides))
