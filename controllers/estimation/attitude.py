@@ -93,21 +93,20 @@ class AccelRejectionSettings:
       recovery_trigger_s (the gate closed for > 90 % of the samples for about that long) every sample corrects
       until it is back at 0, so a gyro-only estimate that went wrong by more than the gate (a saturated gyro) is
       pulled back and rejection can never last for ever.
-    * reject_repeated: a sample whose three accelerometer values equal the previous sample's is not a new
-      measurement (controllers/core/health.py ImuGuard holds the last good acceleration through a shock); it does
-      not correct. Assumption: with 6 mg of noise per sample (25 LSB at +-8 g) three equal axes by chance are
-      ~1e-6 per sample.
+    * held samples: the stack may name samples whose acceleration is not a measurement
+      (:meth:`AttitudeEstimator.hold_accelerations`: controllers/core/health.py ImuGuard replaces a shocked
+      sample's acceleration by the last good one); they never correct and do not count toward the trigger.
+      (Recognising them by three accelerometer axes equal to the previous sample's was tried: with the DLPF's
+      correlation that happens by chance, 3 samples in 20 s on the fault-free boat.)
     """
 
     enabled: bool = False
     inclination_error_rad: float = math.radians(10.0)
     recovery_trigger_s: float = 5.0
-    reject_repeated: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("enabled", "reject_repeated"):
-            if not isinstance(getattr(self, name), bool):
-                raise bad("AccelRejectionSettings", name, getattr(self, name), "True or False")
+        if not isinstance(self.enabled, bool):
+            raise bad("AccelRejectionSettings", "enabled", self.enabled, "True or False")
         v = self.inclination_error_rad
         if not (isinstance(v, (int, float)) and 0.0 < v <= math.pi):
             raise bad("AccelRejectionSettings", "inclination_error_rad", v, "an angle in (0, pi] rad")
@@ -128,16 +127,16 @@ class AccelRejection:
     def reset(self) -> None:
         self.trigger_s = 0.0
         self.recovering = False
-        self.rejected = self.repeated = 0
-        self._prev: tuple[float, float, float] | None = None
+        self.rejected = self.held = 0
+        self.held_t_s: frozenset[float] = frozenset()
         self.error_rad = 0.0
 
-    def accept(self, roll_rad: float, pitch_rad: float, ax: float, ay: float, az: float, dt_s: float) -> bool:
-        """True if the sample (X_s, Y_s, Z_s specific force) may correct roll/pitch predicted as given [rad]."""
-        s, prev = self.s, self._prev
-        self._prev = (ax, ay, az)
-        if s.reject_repeated and prev is not None and prev[0] == ax and prev[1] == ay and prev[2] == az:
-            self.repeated += 1
+    def accept(self, t_s: float, roll_rad: float, pitch_rad: float, ax: float, ay: float, az: float,
+               dt_s: float) -> bool:
+        """True if the sample at t_s (X_s, Y_s, Z_s specific force) may correct roll/pitch predicted as given."""
+        s = self.s
+        if t_s in self.held_t_s:
+            self.held += 1
             return False
         n = math.sqrt(ax * ax + ay * ay + az * az)
         if not n > 0.0:
@@ -238,6 +237,12 @@ class AttitudeEstimator:
             self._rejection.reset()
 
     # ------------------------------------------------------------------ per chunk / per sample
+    def hold_accelerations(self, t_s) -> None:
+        """With acceleration rejection on: the samples of the next chunk (their time stamps [s]) whose acceleration
+        is not a measurement (a guard's held value); they do not correct (AccelRejectionSettings). No-op when off."""
+        if self._rejection is not None:
+            self._rejection.held_t_s = frozenset(float(t) for t in t_s)
+
     def process(self, imu: ImuChunk) -> int:
         """Consume one chunk (any length, 0 included); returns the number of accepted samples."""
         n = len(imu)
@@ -286,7 +291,7 @@ class AttitudeEstimator:
         self.yaw_rate_rad_s = qr / ct
         kal, rej = self._kalman, self._rejection
         correct = rej is None or self.calibrating or rej.accept(
-            self.roll_rad + (roll_rate - self.roll_bias_rad_s) * dt,       # eq. 4.25's prediction
+            t, self.roll_rad + (roll_rate - self.roll_bias_rad_s) * dt,       # eq. 4.25's prediction
             self.pitch_rad + (pitch_rate - self.pitch_bias_rad_s) * dt, ax, ay, az, dt)
         if kal is not None:
             kal.set_dt(dt)
@@ -366,7 +371,7 @@ class AttitudeEstimator:
     KALMAN_SIGNALS = ("roll_innovation_rad", "pitch_innovation_rad", "roll_var_rad2", "pitch_var_rad2",
                       "roll_bias_var_rad2_s2", "pitch_bias_var_rad2_s2")
     #: with acceleration rejection on: the counts of skipped corrections, the trigger, the last sample's error
-    REJECTION_SIGNALS = ("accel_rejected_samples", "accel_repeated_samples", "accel_recovery_trigger_s",
+    REJECTION_SIGNALS = ("accel_rejected_samples", "accel_held_samples", "accel_recovery_trigger_s",
                          "accel_recovering", "accel_inclination_error_rad")
 
     @property
@@ -394,7 +399,7 @@ class AttitudeEstimator:
             d["roll_bias_var_rad2_s2"], d["pitch_bias_var_rad2_s2"] = float(kf.P[1, 1]), float(kf.P[3, 3])
         rej = self._rejection
         if rej is not None:
-            d["accel_rejected_samples"], d["accel_repeated_samples"] = float(rej.rejected), float(rej.repeated)
+            d["accel_rejected_samples"], d["accel_held_samples"] = float(rej.rejected), float(rej.held)
             d["accel_recovery_trigger_s"], d["accel_recovering"] = rej.trigger_s, float(rej.recovering)
             d["accel_inclination_error_rad"] = rej.error_rad
         return d

@@ -19,6 +19,8 @@ import math
 from collections import deque
 from dataclasses import dataclass, field, replace
 
+import numpy as np
+
 from controllers.core import health
 from controllers.core.interface import Command, EncoderReading, ImuChunk
 from controllers.estimation.attitude import AccelRejectionSettings, EstimatorSettings
@@ -252,7 +254,9 @@ class FeedforwardStack(ThesisStack):
         dt = self.period_s
         if self._ticks.update(t_s) and self._ticks.t_prev is not None:
             dt = self.period_s * 2          # a skipped tick: the axes moved for two periods
-        imu = self._imu_guard.filter(self._temp.correct(imu))
+        imu = self._temp.correct(imu)
+        self._hold_shocked(imu)
+        imu = self._imu_guard.filter(imu)
         self.retained.temperature_ref_c = self._temp.t_ref_c
         pred, extra = {"pan": math.nan, "tilt": math.nan}, {}
         moved = self._chips.moved(t_s) if self._chips is not None else None
@@ -294,6 +298,19 @@ class FeedforwardStack(ThesisStack):
             self._chips.command(t_s, cmd.pan_rate_rad_s, cmd.tilt_rate_rad_s)
             self.retained.stack_state = {"chips": self._chips.state()}
         return cmd
+
+    def _hold_shocked(self, imu: ImuChunk) -> None:
+        """Tell the estimator which samples' accelerations the guard is about to replace by the last good one (its
+        own shock rule, health.ImuGuard.filter): they carry no measurement, so they must not correct the tilt."""
+        n = len(imu)
+        if n == 0:
+            self.estimator.hold_accelerations(())
+            return
+        t, a = np.asarray(imu.t_s, dtype=float), np.asarray(imu.accel_m_s2, dtype=float)
+        s = self._imu_guard.s
+        with np.errstate(invalid="ignore"):
+            shocked = np.abs(np.linalg.norm(a, axis=1) - s.gravity_m_s2) > s.accel_shock_m_s2
+        self.estimator.hold_accelerations(t[shocked])
 
     def _hold(self) -> tuple[float, float]:
         for law in self.laws:
