@@ -20,9 +20,6 @@ KNOWN_MISSES = {
     ("predictive", "imu_bias_step"): "the bias' integral stays: heading has no reference (eq. 4.29), and on this "
                                      "boat the accelerometer's gravity direction errs by 0.8 deg RMS even over 2 s "
                                      "(lever-arm and sway accelerations), 20x the 0.05 deg the recovery needs",
-    ("thesis-ff", "base_fast_turn"): "the 200 deg/s joint slew limit cannot follow a 300 deg/s turn; the camera "
-                                     "spins at ~100 deg/s with ~3 g centripetal on the mast and the Kalman's tilt "
-                                     "error decays with 4.4 s",
 }
 #: (controller, kind) whose DETECTED_BY signals stay silent, and why (kinds with no DETECTED_BY are not asked)
 NOT_DETECTED = {
