@@ -22,8 +22,9 @@ integrated (eq. 4.29).
 Acceleration rejection (beyond the thesis; off by default, so the thesis' stack is unchanged; ``thesis-ff`` turns
 it on, controllers/stacks/feedforward.py): :class:`AccelRejectionSettings`. The thesis' filters correct every
 sample toward the accelerometer angles; a turn, a slam or a shock makes those angles wrong by tens of degrees for
-a second (a 300 deg/s turn of the 1 m / 3 m mast: the accelerometer's inclination is 18-70 deg off, docs/faults.md),
-and one second of that at the Kalman's gain leaves a 16 deg tilt error that decays with 4.4 s. With rejection a
+a second (measured in the 300 deg/s turn of the 1 m / 3 m mast, default boat, seed 0: the accelerometer's
+inclination 18-70 deg off for 1 s, 18-50 deg of it while |f| was still within the guard's 0.5 g of g), and one
+second of that at the Kalman's gain left a 16 deg roll and 5.5 deg pitch error that decays with 4.4 s. With rejection a
 sample only corrects (eq. 4.27) when the accelerometer's inclination is within a threshold of the gyro-predicted one
 (xioTechnologies/Fusion's acceleration rejection); otherwise the filter only predicts (eq. 4.25).
 """

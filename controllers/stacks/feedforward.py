@@ -9,7 +9,11 @@ PID Control, 2006, sec. 5.5 "feedforward"; the plant's dead time is known from F
   e^{sT}(s + s^2/a), i.e. u_ff = r_dot(t + T) + r_ddot(t + T)/a ~ r_dot(t + tau) ~ r_dot + tau r_ddot with
   tau = T + 1/a + h/2 (dead time, lag, and the half sample of the backward differences);
 * prediction: the PID tracks r(t + tau) ~ r + tau r_dot, so it does not fight the lag the feed-forward expects;
-* a slew limit inside the gyro's range (SLEW_LIMIT_RAD_S), so the estimator never loses the camera.
+* a slew limit inside the gyro's range (SLEW_LIMIT_RAD_S), so the estimator never loses the camera;
+* survival (docs/faults.md): the guards of controllers/core/health.py, acceleration rejection in the attitude
+  update (controllers/estimation/attitude.py AccelRejectionSettings: a fast turn's centripetal acceleration no
+  longer drags the tilt estimate) and an encoder guard that predicts each reading with the chips' ramps
+  (:class:`ChipModels`).
 r_dot and r_ddot are backward differences of the reference (eq. 5.1 output), low-pass filtered (first order,
 tau_filter_s) because the reference carries the estimator's noise. Everything else is the thesis' stack.
 """
@@ -112,9 +116,11 @@ class ChipModels:
     the tick that sent it, and the chip's S-ramp (thesis ch. 7, eqs 7.9-7.14; controllers/models/ramp_inversion.py
     RampModel) carries the axis toward it. :meth:`moved` is how far the ramps carried each axis since the previous
     tick: the encoder guard's prediction is the last accepted reading plus that. Without it (the last reading plus
-    the commanded rate) a fast slew's ramp lag (AMAX ~ 1000 deg/s^2: 0.2 s from +100 to -100 deg/s, ~10 deg of
-    position) looked like a bad reading: after the 300 deg/s turn the guard rejected true readings for up to 3
-    ticks in a row and the pan oscillated for 1.5 s (38 deg of LOS error, docs/faults.md)."""
+    the commanded rate) a fast slew's ramp lag looked like a bad reading: a 200 deg/s rate change takes the pan
+    ~0.2 s (AMAX 20 / DMAX 25 rad/s^2 with the S-ramp's bows, twin/plant/params.py PAN_PROFILE), over which the
+    axis falls ~15-20 deg behind the commanded rate's integral. Measured after the 300 deg/s turn (default boat,
+    seed 0): the guard rejected true readings up to 3 ticks in a row, used its wrong prediction instead, and the
+    pan oscillated for 1.3 s (up to 39 deg of LOS error; recovery 1.84 s, 1.42 s with the chip models)."""
 
     AXES = ("pan", "tilt")
 
