@@ -9,23 +9,33 @@ PID Control, 2006, sec. 5.5 "feedforward"; the plant's dead time is known from F
   e^{sT}(s + s^2/a), i.e. u_ff = r_dot(t + T) + r_ddot(t + T)/a ~ r_dot(t + tau) ~ r_dot + tau r_ddot with
   tau = T + 1/a + h/2 (dead time, lag, and the half sample of the backward differences);
 * prediction: the PID tracks r(t + tau) ~ r + tau r_dot, so it does not fight the lag the feed-forward expects;
-* a slew limit inside the gyro's range (SLEW_LIMIT_RAD_S), so the estimator never loses the camera.
+* a slew limit inside the gyro's range (SLEW_LIMIT_RAD_S), so the estimator never loses the camera;
+* survival (docs/faults.md): the guards of controllers/core/health.py, acceleration rejection in the attitude
+  update (controllers/estimation/attitude.py AccelRejectionSettings: a fast turn's centripetal acceleration no
+  longer drags the tilt estimate) and an encoder guard that predicts each reading with the chips' ramps
+  (:class:`ChipModels`).
 r_dot and r_ddot are backward differences of the reference (eq. 5.1 output), low-pass filtered (first order,
 tau_filter_s) because the reference carries the estimator's noise. Everything else is the thesis' stack.
 """
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field, replace
+
+import numpy as np
 
 from controllers.core import health
 from controllers.core.interface import Command, EncoderReading, ImuChunk
+from controllers.estimation.attitude import AccelRejectionSettings, EstimatorSettings
 from controllers.loops.pid import PidSettings, pan_pid_settings, tilt_pid_settings
 from controllers.stacks.thesis import ThesisStack, ThesisStackConfig, _desired_config
 from controllers.core.overrides import apply_overrides
 from controllers.core.validation import ParameterError, bad
 from controllers.registry import ControllerContext, register
 from controllers.eis.eis import MidRanging, MidRangingSettings
+from controllers.models.ramp_inversion import RampModel
+from controllers.models.tmc4361a import RampLimits
 
 
 
@@ -61,23 +71,100 @@ def _slew_limited(settings_fn):
     return lambda: replace(settings_fn(), output_limit_rad_s=SLEW_LIMIT_RAD_S)
 
 
+def _rejecting_estimator() -> EstimatorSettings:
+    """The thesis' estimator with acceleration rejection (controllers/estimation/attitude.py AccelRejectionSettings):
+    a fast turn or a slam no longer drags the tilt estimate toward the accelerometer's wrong inclination."""
+    return EstimatorSettings(accel_rejection=AccelRejectionSettings(enabled=True))
+
+
 @dataclass(frozen=True)
 class FeedforwardStackConfig(ThesisStackConfig):
+    estimator: EstimatorSettings = field(default_factory=_rejecting_estimator)
     pan_pid: PidSettings = field(default_factory=_slew_limited(pan_pid_settings))
     tilt_pid: PidSettings = field(default_factory=_slew_limited(tilt_pid_settings))
     feedforward: FeedforwardSettings = field(default_factory=FeedforwardSettings)
     #: the EIS's crop offset drives the references (controllers/eis/eis.py MidRanging, thesis Fig. 8.5)
     mid_ranging: bool = False
     mid_ranging_settings: MidRangingSettings = field(default_factory=MidRangingSettings)
+    #: {"pan": RampLimits, "tilt": RampLimits}: the TMC4361A registers the firmware writes (ControllerContext
+    #: drive_limits, the registry fills them in). Given, the encoder guard predicts each reading with the chips' S-ramps
+    #: (:class:`ChipModels`); None: the last reading plus the commanded rate (no ramp, no latency).
+    drive_limits: dict | None = None
+    #: the MCPU -> chip (I2C) latency [s] the chip models apply to each command (ControllerContext
+    #: command_latency_s; 8 ms: twin model.drive.command_latency_s)
+    command_latency_s: float = 0.008
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        d = self.drive_limits
+        if d is not None and not (isinstance(d, dict) and set(d) == {"pan", "tilt"}
+                                  and all(isinstance(v, RampLimits) for v in d.values())):
+            raise bad("FeedforwardStackConfig", "drive_limits", d, "None or {'pan': RampLimits, 'tilt': RampLimits}")
+        v = self.command_latency_s
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and 0.0 <= v < self.pan_pid.h_s):
+            raise bad("FeedforwardStackConfig", "command_latency_s", v, f"a number in [0, {self.pan_pid.h_s}) s")
         if not isinstance(self.mid_ranging, bool) or not isinstance(self.mid_ranging_settings, MidRangingSettings):
             raise ParameterError(f"FeedforwardStackConfig.mid_ranging = {self.mid_ranging!r} is not allowed; "
                                  "expected true or false (and mid_ranging_settings a MidRangingSettings)")
         if not isinstance(self.feedforward, FeedforwardSettings):
             raise ParameterError(f"FeedforwardStackConfig.feedforward = {self.feedforward!r} is not allowed; "
                              "expected a FeedforwardSettings")
+
+
+class ChipModels:
+    """The two TMC4361A chips as thesis-ff commands them: each velocity target reaches its chip ``latency_s`` after
+    the tick that sent it, and the chip's S-ramp (thesis ch. 7, eqs 7.9-7.14; controllers/models/ramp_inversion.py
+    RampModel) carries the axis toward it. :meth:`moved` is how far the ramps carried each axis since the previous
+    tick: the encoder guard's prediction is the last accepted reading plus that. Without it (the last reading plus
+    the commanded rate) a fast slew's ramp lag looked like a bad reading: a 200 deg/s rate change takes the pan
+    ~0.2 s (AMAX 20 / DMAX 25 rad/s^2 with the S-ramp's bows, twin/plant/params.py PAN_PROFILE), over which the
+    axis falls ~15-20 deg behind the commanded rate's integral. Measured after the 300 deg/s turn (default boat,
+    seed 0): the guard rejected true readings up to 3 ticks in a row, used its wrong prediction instead, and the
+    pan oscillated for 1.3 s (up to 39 deg of LOS error; recovery 1.84 s, 1.42 s with the chip models)."""
+
+    AXES = ("pan", "tilt")
+
+    def __init__(self, limits: dict, latency_s: float) -> None:
+        self.limits, self.latency_s = limits, float(latency_s)
+        self.models: dict[str, RampModel] | None = None      # built at the first tick (the chips at rest)
+        self.pending: deque = deque()                         # (arrival time, pan target, tilt target)
+        self.x_prev: dict[str, float] = {}
+
+    def _advance(self, t_s: float) -> None:
+        m = self.models
+        while self.pending and self.pending[0][0] <= t_s:
+            t_a, vp, vt = self.pending.popleft()
+            for a, v in zip(self.AXES, (vp, vt)):
+                m[a].advance_until(t_a)
+                m[a].set_target(v)
+        for a in self.AXES:
+            m[a].advance_until(t_s)
+
+    def moved(self, t_s: float) -> dict[str, float]:
+        """{axis: displacement [rad] of the ramps from the previous call to ``t_s``} (0 at the first call)."""
+        if self.models is None:
+            self.models = {a: RampModel(self.limits[a]) for a in self.AXES}
+            for m in self.models.values():
+                m.t = t_s
+        self._advance(t_s)
+        x = {a: self.models[a].x for a in self.AXES}
+        out = {a: x[a] - self.x_prev.get(a, x[a]) for a in self.AXES}
+        self.x_prev = x
+        return out
+
+    def command(self, t_s: float, pan_rad_s: float, tilt_rad_s: float) -> None:
+        """The targets sent in the tick at ``t_s`` (they arrive ``latency_s`` later)."""
+        self.pending.append((t_s + self.latency_s, float(pan_rad_s), float(tilt_rad_s)))
+
+    def state(self) -> dict:
+        """A copy for the retained state (the chips keep their last target through an MCPU restart)."""
+        return {"models": None if self.models is None else {a: RampModel.from_model(m) for a, m in
+                                                             self.models.items()},
+                "pending": list(self.pending), "x_prev": dict(self.x_prev)}
+
+    def restore(self, st: dict) -> None:
+        self.models = None if st["models"] is None else {a: RampModel.from_model(m) for a, m in st["models"].items()}
+        self.pending, self.x_prev = deque(st["pending"]), dict(st["x_prev"])
 
 
 class RateFilter:
@@ -162,19 +249,27 @@ class FeedforwardStack(ThesisStack):
         self._resid = health.ResidualMonitor(self.period_s)
         self._temp.t_ref_c = self.retained.temperature_ref_c
         self._u_prev = self._u_prev2 = (0.0, 0.0)
+        c = self.config
+        self._chips = ChipModels(c.drive_limits, c.command_latency_s) if c.drive_limits is not None else None
+        st = self.retained.stack_state
+        if self._chips is not None and st is not None and "chips" in st:
+            self._chips.restore(st["chips"])       # the chips kept moving toward their last targets
 
     def step(self, imu: ImuChunk, encoders: EncoderReading, t_s: float) -> Command:
         """The thesis' tick on guarded inputs (module doc of controllers/core/health.py)."""
         dt = self.period_s
         if self._ticks.update(t_s) and self._ticks.t_prev is not None:
             dt = self.period_s * 2          # a skipped tick: the axes moved for two periods
-        imu = self._imu_guard.filter(self._temp.correct(imu))
+        imu = self._temp.correct(imu)
+        self._hold_shocked(imu)
+        imu = self._imu_guard.filter(imu)
         self.retained.temperature_ref_c = self._temp.t_ref_c
         pred, extra = {"pan": math.nan, "tilt": math.nan}, {}
+        moved = self._chips.moved(t_s) if self._chips is not None else None
         for i, a in enumerate(("pan", "tilt")):
             last = self._enc_guard.accepted[a]
-            if last is not None:            # the last accepted reading moved at the commanded rate
-                pred[a] = last + self._u_prev[i] * dt
+            if last is not None:            # the last accepted reading moved as the chips' ramps (or the command)
+                pred[a] = last + (moved[a] if moved is not None else self._u_prev[i] * dt)
                 extra[a] = abs(self._u_prev[i] - self._u_prev2[i]) * dt
         resid = {a: health._diff(float(getattr(encoders, f"{a}_rad")), pred[a], a == "pan") for a in pred
                  if math.isfinite(pred[a])}
@@ -205,7 +300,23 @@ class FeedforwardStack(ThesisStack):
         d["health_imu_filled_samples"] = float(self._imu_guard.filled)
         self._restart_flag = False
         self._u_prev2, self._u_prev = self._u_prev, (cmd.pan_rate_rad_s, cmd.tilt_rate_rad_s)
+        if self._chips is not None:
+            self._chips.command(t_s, cmd.pan_rate_rad_s, cmd.tilt_rate_rad_s)
+            self.retained.stack_state = {"chips": self._chips.state()}
         return cmd
+
+    def _hold_shocked(self, imu: ImuChunk) -> None:
+        """Tell the estimator which samples' accelerations the guard is about to replace by the last good one (its
+        own shock rule, health.ImuGuard.filter): they carry no measurement, so they must not correct the tilt."""
+        n = len(imu)
+        if n == 0:
+            self.estimator.hold_accelerations(())
+            return
+        t, a = np.asarray(imu.t_s, dtype=float), np.asarray(imu.accel_m_s2, dtype=float)
+        s = self._imu_guard.s
+        with np.errstate(invalid="ignore"):
+            shocked = np.abs(np.linalg.norm(a, axis=1) - s.gravity_m_s2) > s.accel_shock_m_s2
+        self.estimator.hold_accelerations(t[shocked])
 
     def _hold(self) -> tuple[float, float]:
         for law in self.laws:
@@ -234,4 +345,7 @@ def _clip(u: float, limit: float) -> float:
 
 @register("thesis-ff", "beyond the thesis: the same stack + reference velocity feed-forward and dead-time prediction")
 def _make(ctx: ControllerContext, overrides: dict) -> FeedforwardStack:
-    return FeedforwardStack(apply_overrides(_desired_config(FeedforwardStackConfig, ctx), overrides))
+    cfg = _desired_config(FeedforwardStackConfig, ctx)
+    if ctx.drive_limits is not None:
+        cfg = replace(cfg, drive_limits=dict(ctx.drive_limits), command_latency_s=ctx.command_latency_s)
+    return FeedforwardStack(apply_overrides(cfg, overrides))
