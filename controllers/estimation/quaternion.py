@@ -310,7 +310,6 @@ class QuaternionAttitude:
             self._initialized = True
         self.bias = [0.0, 0.0, 0.0]  # FRD body
         self.accel_correction = None  # power-on self-calibration (start_calibrated), cleared at power-on
-        self._accel_allowed = True
         self.calibrating = s.calibration.calibration_s > 0.0
         self.calibration_still = not self.calibrating
         self._cal = _StillCalibration(s.calibration)
@@ -385,12 +384,8 @@ class QuaternionAttitude:
         return euler_from_R(self.R_ned_body.T)
 
     # ------------------------------------------------------------------ per chunk / per sample
-    def update(self, imu: ImuChunk, base: BaseMotion | None = None, accel_allowed: bool = True) -> int:
-        """Consume one chunk (any length, 0 included); returns the number of accepted samples.
-        ``accel_allowed`` False: the owner knows the accelerometer is not gravity over this chunk (e.g. the base
-        turns fast: the mount's centripetal and tangential accelerations); its samples are gyro-integrated only,
-        like the rate test's, and the recovery timer is not touched."""
-        self._accel_allowed = bool(accel_allowed)
+    def update(self, imu: ImuChunk, base: BaseMotion | None = None) -> int:
+        """Consume one chunk (any length, 0 included); returns the number of accepted samples."""
         n = len(imu)
         if n == 0:
             return 0
@@ -507,7 +502,7 @@ class QuaternionAttitude:
         else:
             self.recovery_trigger_s = max(self.recovery_trigger_s - dt / 9.0, 0.0)
             self.recovering = False
-        use = (not self.rate_rejected and self._accel_allowed and fn > 1e-9 * s.gravity_m_s2
+        use = (not self.rate_rejected and fn > 1e-9 * s.gravity_m_s2
                and (self.recovering or not (self.norm_rejected or self.angle_rejected)))
         self.accel_ignored = not use
         if not use:

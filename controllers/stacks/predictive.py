@@ -86,14 +86,6 @@ class PredictiveSettings:
         temperature changes); the gyro samples are corrected by it times the die temperature's change since
         power-on (TEMP_OUT). Default 0: the datasheet gives no typical coefficient (only +-20 deg/s over
         -40 ... 85 C, PS-MPU-6000A sec. 6.1), so an uncalibrated unit is not compensated (docs/faults.md).
-        accel_gate_chassis_rate_rad_s, accel_gate_hold_s: the quaternion filter's accelerometer correction is off
-        while the estimated chassis rate exceeds the gate, and for the hold after it (a fast base turn: on the
-        default mount, r = 3.2 m, the centripetal w^2 r alone is 2 m/s^2 at 0.8 rad/s, a 12 deg error of the
-        gravity direction, and the turn's start and end pass the filter's own 10 deg angle test with tangential
-        accelerations below 1.7 m/s^2, each leaking into the attitude at k_p; docs/faults.md). Assumption 0.8
-        rad/s (46 deg/s): 1.7x the largest chassis rate of the built-in scenarios (robot-arm 26.4 deg/s, the boats
-        <= 12.4 deg/s; seed 0, 60 s), so it never acts on them; 0.5 s: the chunk's age (50 ms) and the last
-        0.11 s of a minimum-jerk turn below the gate, with margin. 0 = no gate.
     """
 
     mcu_period_s: float = 0.01
@@ -105,15 +97,9 @@ class PredictiveSettings:
     tilt_margin_rad: float = 0.5 * DEG
     pan_goal: PanGoalSettings = field(default_factory=PanGoalSettings)
     gyro_tempco_sensor_rad_s_per_c: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    accel_gate_chassis_rate_rad_s: float = 0.8
-    accel_gate_hold_s: float = 0.5
 
     def __post_init__(self) -> None:
         c = "PredictiveSettings"
-        for name in ("accel_gate_chassis_rate_rad_s", "accel_gate_hold_s"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and 0 <= v <= 100):
-                raise bad(c, name, v, "a finite number in [0, 100] (rad/s; s)")
         tc = self.gyro_tempco_sensor_rad_s_per_c
         if not (isinstance(tc, tuple) and len(tc) == 3 and all(
                 isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and abs(v) <= 0.01
@@ -272,7 +258,6 @@ class PredictiveStack:
             self._calib = self._make_calibration()
         self._cal_goal: tuple[int, dict[str, float]] | None = None
         self._gyro_fix = self._gyro_correction()
-        self._accel_gate_until_s = -math.inf
         self._health_reset()
 
     def _gyro_correction(self):
@@ -457,7 +442,7 @@ class PredictiveStack:
         est = self.estimator
         quat = isinstance(est, QuaternionAttitude)
         if quat:
-            est.update(imu, accel_allowed=t_s >= self._accel_gate_until_s)
+            est.update(imu)
             calibrating = not est.ready
             roll, pitch, yaw = est.euler_rpy_rad()
             bias_s = np.asarray(est.gyro_bias_sensor_rad_s)
@@ -510,8 +495,6 @@ class PredictiveStack:
         w_ch = _Rz(qg["pan"]) @ (_Ry(qg["tilt"]) @ (w_cam - rg["tilt"] * np.array([0.0, 1.0, 0.0]))
                                  - rg["pan"] * np.array([0.0, 0.0, 1.0]))
         self.history.append((t_g, w_ch))
-        if 0.0 < p.accel_gate_chassis_rate_rad_s < float(np.linalg.norm(w_ch)):   # a fast base: no gravity (settings)
-            self._accel_gate_until_s = t_s + p.accel_gate_hold_s
         diag.update(chassis_rate_x_rad_s=w_ch[0], chassis_rate_y_rad_s=w_ch[1], chassis_rate_z_rad_s=w_ch[2])
         R_cam = np.asarray(est.R_ned_body) if quat else R_body_from_ned(roll, pitch, yaw).T   # the estimate
         R_ch0 = R_cam @ (_Rz(q["pan"]) @ _Ry(q["tilt"])).T                       # the chassis at the tick
