@@ -54,12 +54,14 @@ def test_predictive_follows_the_fast_turn_on_the_default_boat_with_its_gyro_cali
     """base_fast_turn (300 deg/s, 160 deg) on the default boat, seed 0: the camera lags the turn by up to 60 deg,
     so the gyro's scale and cross-axis errors (datasheet +-3 % / +-2 %) integrate into attitude error that the
     accelerometer (tau 100 s) does not remove in 2 s; the power-on sweep's gyro fit (controllers/calibration/
-    gyro.py) removes them. Without it the same run is not back within 2 s (docs/faults.md, Limits)."""
+    gyro.py) removes them. Without it the same run is not back within 2 s (docs/faults.md, Limits). The
+    reference is the boat already on its new heading (the settled turn), not the fault-free run."""
     rows = {}
     for on in (True, False):
         rows[on] = run_campaign("boat", "predictive", seed=0, kinds=("base_fast_turn",),
                                 overrides={"controller.calibration.gyro_sensitivity": on})[0]
     r = rows[True]
+    assert r["reference"] == "settled"       # judged on the boat's new heading (twin/faults/campaign.py)
     assert r["finite"] and r["lost_steps"] == 0 and r["max_cmd_dps"] <= SLEW_LIMIT_DPS + 1e-9, r
     assert r["recovery_s"] is not None and r["recovery_s"] <= RECOVERY_WINDOW_S, r
     off = rows[False]["recovery_s"]

@@ -7,7 +7,11 @@ scenario's still start and fade-in; a run ends ``RECOVERY_WINDOW_S + HOLD_S`` af
 * ``recovery_s``: the time from the fault's end until the LOS error is back within ``2 x`` the fault-free run's
   LOS error for good (to the end of the run, which lasts ``HOLD_S`` beyond the recovery window); the fault-free
   figure is the RMS of its LOS error over the same span of time (from the fault's start to the faulted run's end), so a
-  recovery means the error is of the size it would have been without the fault. None: never recovered;
+  recovery means the error is of the size it would have been without the fault. None: never recovered. A fault
+  that moves the operating point for good (``Fault.settled_reference``: ``base_fast_turn`` leaves the boat on a
+  heading 160 deg away, where the camera sees the sea's motion from another side) is judged against a run on the
+  new operating point instead (the same turn made before the run starts, the camera built on its target); the
+  row's ``reference`` says which;
 * ``lost_steps``: pan + tilt lost steps beyond the fault-free run's;
 * ``detected``: one of the kind's ``DETECTED_BY`` diagnostics (controllers/core/health.py) was set from the
   fault's start until the recovery window's end, and not in the fault-free run over the same window (those are
@@ -164,6 +168,15 @@ def run_campaign(scenario: str = "boat", controller: str = "predictive", *, seed
     if progress:
         progress("fault-free")
     reference = run(s, controller, duration_s=max(length(f) for f in faults), **kw)
+    settled = {}                                   # a fault that moves the operating point: its own reference
+    for f in faults:
+        if (g := f.settled_reference()) is not None:
+            if progress:
+                progress(f"{f.kind} (settled reference)")
+            # the camera built already on its target: the pan turned back by the heading change (no start slew)
+            pan0 = (s.initial_pan_rad - getattr(g, "turn_rad", 0.0) + math.pi) % (2.0 * math.pi) - math.pi
+            settled[f.kind] = run(replace(s, initial_pan_rad=pan0), controller, duration_s=length(f), faults=[g],
+                                  **kw)
     work = [(s, controller, f, {**kw, "duration_s": length(f)}) for f in faults]
     if jobs == 1:
         results = []
@@ -177,7 +190,8 @@ def run_campaign(scenario: str = "boat", controller: str = "predictive", *, seed
             results = list(ex.map(_run_faulted, work))
     rows = []
     for f, r in zip(faults, results):
-        row = r if isinstance(r, dict) else evaluate(r, reference, f)
+        row = r if isinstance(r, dict) else evaluate(r, settled.get(f.kind, reference), f)
+        row["reference"] = "settled" if f.kind in settled else "fault-free"
         row.update(controller=reference.controller, scenario=s.name, seed=seed, duration_s=length(f))
         rows.append(row)
     return rows

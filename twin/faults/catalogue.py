@@ -85,6 +85,12 @@ class Fault:
     def describe(self) -> dict[str, Any]:
         return {"kind": self.KIND, **dataclasses.asdict(self)}
 
+    def settled_reference(self) -> "Fault | None":
+        """For a fault that moves the operating point for good (a heading change), the same fault completed before
+        the run starts: the reference the recovery is judged against (twin/faults/campaign.py). None: the
+        fault-free run is the reference (every fault that ends leaves the system where it was)."""
+        return None
+
 
 _REGISTRY: dict[str, type[Fault]] = {}
 
@@ -502,15 +508,29 @@ class BaseFastTurn(Fault):
     """The base turns about the vertical faster than the gyro's +-250 deg/s: a minimum-jerk heading change over
     the window whose rate peaks at ``peak_rate_rad_s`` (turn angle = peak rate x duration / 1.875). Assumption:
     300 deg/s, 1 s (160 deg): beyond a boat, within a robot arm or a vehicle; peak angular acceleration
-    5.77 x angle / duration^2 = 920 deg/s^2, inside the pan drive's AMAX (20 rad/s^2, twin/plant/params.py)."""
+    5.77 x angle / duration^2 = 920 deg/s^2, inside the pan drive's AMAX (20 rad/s^2, twin/plant/params.py).
+
+    ``settled``: the turn is already made before the run starts (the boat on its new heading, the camera's target
+    where it was: the post-turn operating point, the campaign's reference for this kind; nothing happens during
+    the run, so the fault is never active).
+    """
 
     LAYER = "base"
     DETECTED_BY = ("health_gyro_saturated",)
     duration_s: float = 1.0
     peak_rate_rad_s: float = 300.0 * DEG
+    settled: bool = False
 
     def _check(self, o: str) -> None:
         _number(o, "peak_rate_rad_s", self.peak_rate_rad_s, -100.0, 100.0)
+        if not isinstance(self.settled, bool):
+            raise ParameterError(f"{o}.settled = {self.settled!r} is not allowed; expected true or false")
+
+    def active(self, t_s: float) -> bool:
+        return not self.settled and super().active(t_s)
+
+    def settled_reference(self) -> "BaseFastTurn":
+        return dataclasses.replace(self, settled=True)
 
     @property
     def turn_rad(self) -> float:

@@ -46,7 +46,9 @@ def as_faults(items: Iterable, where: str = "faults") -> tuple[Fault, ...]:
 def with_base_faults(base, faults: Sequence[Fault]):
     """The base trajectory with the base faults composed in (unchanged without any)."""
     slams = [(f.start_s, f.duration_s, f.peak_m_s2) for f in faults if isinstance(f, BaseSlam)]
-    turns = [(f.start_s, f.duration_s, f.turn_rad) for f in faults if isinstance(f, BaseFastTurn)]
+    # a settled turn ends 1 s before the run's (and the scenario's) t = 0: its heading offset is there throughout
+    turns = [(-(f.duration_s + 1.0) if f.settled else f.start_s, f.duration_s, f.turn_rad)
+             for f in faults if isinstance(f, BaseFastTurn)]
     if not slams and not turns:
         return base
     from scenarios.motion.faults import BaseWithFaults

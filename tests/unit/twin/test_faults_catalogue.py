@@ -268,3 +268,27 @@ def test_toml_tables_in_user_units_and_errors_name_the_entry_and_key():
         parse({"faults": [{"kind": "tick_overrun", "start_s": "soon"}]}, "x", "x.toml")
     with pytest.raises(ParameterError, match="duration_s = 0"):
         make_fault("imu_stuck", duration_s=0)
+
+
+def test_a_settled_turn_is_the_turned_boat_from_the_start_and_never_active():
+    """The campaign's reference for base_fast_turn (twin/faults/campaign.py): the same base with the turn made before
+    t = 0, so that after the fault the faulted and the reference base move identically (the heading offset, the
+    sea's motion); the settled fault is never active and is a TOML key like any other."""
+    from scenarios.motion.base import StillBase
+    from scenarios.motion.boat import BoatMotion
+    f = make_fault("base_fast_turn", start_s=3.0)
+    g = f.settled_reference()
+    assert g.settled and not f.settled and g.turn_rad == f.turn_rad
+    assert not any(g.active(t) for t in np.arange(0.0, 6.0, 0.05)) and f.active(3.5)
+    t = np.linspace(0.0, 10.0, 1001)
+    still = with_base_faults(StillBase(), [g]).sample(t)
+    np.testing.assert_allclose(still.euler_rad[:, 2], f.turn_rad, atol=1e-15)
+    np.testing.assert_allclose(still.euler_rate_rad_s, 0.0, atol=1e-15)
+    sea = BoatMotion()
+    turned, settled = with_base_faults(sea, [f]).sample(t), with_base_faults(sea, [g]).sample(t)
+    after = t >= f.end_s
+    for name in ("pos_ned_m", "vel_ned_m_s", "acc_ned_m_s2", "euler_rad", "euler_rate_rad_s", "euler_acc_rad_s2"):
+        np.testing.assert_allclose(getattr(turned, name)[after], getattr(settled, name)[after], atol=1e-12)
+    assert fault_from_table({"kind": "base_fast_turn", "settled": True}).settled
+    with pytest.raises(ParameterError, match="settled"):
+        make_fault("base_fast_turn", settled=1)
