@@ -211,11 +211,15 @@ def table(rows: Sequence[dict]) -> str:
         lines.append((r["kind"], f(r["peak_los_error_deg"]), f(r["recovery_s"]), f"{r['lost_steps']:.0f}",
                       "yes" if r["detected"] else "no", "yes" if r["finite"] else "NO",
                       f(r["max_cmd_dps"], 0)))
+        if r.get("reference") == "settled":
+            notes.append(f"  {r['kind']}: recovery against the run on the new operating point (the turn made before "
+                         f"the run: the boat on its new heading), RMS ~{f(r['reference_los_rms_deg'], 3)} deg")
     w = [max(len(str(x[i])) for x in lines) for i in range(len(head))]
     out = ["  ".join(str(x[i]).ljust(w[i]) if i == 0 else str(x[i]).rjust(w[i]) for i in range(len(head)))
            for x in lines]
     out += notes
     ok = [r for r in rows if not r.get("error")]
+    ok = [r for r in ok if r.get("reference") != "settled"] or ok
     if ok:
         r0 = ok[0]
         out.insert(0, f"{r0['controller']} on {r0['scenario']} (seed {r0['seed']}, faults at {r0['start_s']:.1f} s, "
