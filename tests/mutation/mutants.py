@@ -136,6 +136,21 @@ MUTATIONS: tuple[Mutation, ...] = (
              "ZI[f, n + 1, c] + (x * B[f, n + 1] - y * A[f, n + 1])",
              "the compiled DLPF's sum re-associated (last-bit differences from scipy's lfilter)",
              ("tests/unit/twin/test_imu_compiled.py",)),
+    Mutation("gyro-fit-tilt-sign", "controllers/calibration/gyro.py",
+             "TILT_AXIS_SENSOR * (tilt1_rad - tilt0_rad)",
+             "TILT_AXIS_SENSOR * (tilt0_rad - tilt1_rad)",
+             "the sweep's tilt moves integrated with the wrong sign (the gyro's sensitivity fit)",
+             ("tests/unit/controllers/test_self_calibration.py",)),
+    Mutation("gyro-correction-drops-offset", "controllers/calibration/gyro.py",
+             "return (g - self._b) @ self._minv.T + self._b",
+             "return g @ self._minv.T",
+             "the gyro's sensitivity correction applied to the offset too (the filter's bias no longer matches)",
+             ("tests/unit/controllers/test_self_calibration.py",)),
+    Mutation("settled-turn-during-run", "twin/faults/inject.py",
+             "-(f.duration_s + 1.0) if f.settled else f.start_s",
+             "0.0 if f.settled else f.start_s",
+             "the fast turn's settled reference turns during the run instead of before it",
+             ("tests/unit/twin/test_faults_catalogue.py",)),
 )
 
 
