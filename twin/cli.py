@@ -648,7 +648,7 @@ def cmd_faults(a: argparse.Namespace) -> int:
     say = (lambda k: None) if a.quiet else (lambda k: print(f"  {k} ...", file=sys.stderr, flush=True))
     from controllers.core.overrides import parse_assignment
     overrides = _collect_sets(parse_assignment(x) for x in a.set or [])
-    if "faults" in overrides:
+    if "faults" in overrides or "faults+" in overrides:
         raise UserError("--set faults=...: the campaign injects each kind alone (--kinds chooses them); `ptz-twin run"
                         " --set faults=...` runs a fault list")
     if a.thermal_calibration:                 # the unit's gyro tempco from a still temperature sweep (docs/faults.md)
@@ -658,7 +658,10 @@ def cmd_faults(a: argparse.Namespace) -> int:
         from twin.faults.thermal import thermal_calibration
         from twin.run import resolve_scenario, scenario_twin_config
         imu = scenario_twin_config(resolve_scenario(a.scenario, seed=a.seed)).imu   # the scenario's own unit
-        overrides["controller.predictive.gyro_tempco_sensor_rad_s_per_c"] = list(thermal_calibration(imu, seed=a.seed))
+        key = "controller.predictive.gyro_tempco_sensor_rad_s_per_c"
+        if key in overrides:
+            raise UserError(f"--thermal-calibration and --set {key}: give one of them (the calibration computes it)")
+        overrides[key] = list(thermal_calibration(imu, seed=a.seed))
     try:
         rows = campaign.run_campaign(a.scenario, a.controller, seed=a.seed, kinds=kinds, start_s=a.start,
                                      progress=say, jobs=a.jobs, overrides=overrides)

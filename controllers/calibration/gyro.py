@@ -21,11 +21,14 @@ camera frame): exact for a move of one joint (the tilt held while the pan moves,
 order in the tick's step for a move of both.
 
 Observability: a tilt move gives M's Y_s column; a pan move at tilt t gives M a(t), with a(t) turning in the
-X_s-Z_s plane as the tilt changes (-X_s at tilt 0, the camera's down; Z_s at tilt -90 deg, the optical axis). The default sweep pans by 180 deg at
-tilt -85 deg and pans back while it tilts from +15 deg to the start tilt: three independent directions unless
-the start tilt is within a few degrees of -85 deg. :func:`fit_gyro` solves ``E_g`` in the minimum-norm sense
-(lstsq on ``G - K``), so a direction the moves do not excite keeps its nominal (zero) error instead of a wild
-value, and reports the rank.
+X_s-Z_s plane as the tilt changes (-X_s at tilt 0, the camera's down; Z_s at tilt -90 deg, the optical axis). The
+default sweep pans by 180 deg at tilt -85 deg and pans back while it tilts from +15 deg to the start tilt: three
+independent directions from every start tilt in the stops (the return move's path differs from the -85 deg pan's
+even when it ends there; tests/unit/controllers/test_self_calibration.py). The Y_s column rests on the 5 tilt
+moves, the X_s and Z_s columns on those two pan moves alone: the residual checks the first, while a disturbance
+confined to a pan move goes into E unseen, so a fitted term beyond MAX_FIT_ERROR is refused. :func:`fit_gyro`
+solves ``E_g`` in the minimum-norm least-squares sense (lstsq on ``G - K``), so a direction the moves do not
+excite keeps its nominal (zero) error instead of a wild value, and reports the rank.
 """
 from __future__ import annotations
 
@@ -44,6 +47,9 @@ EXCITATION_RTOL = 1e-3
 #: The correction is refused beyond this distance of M^-1 from I (assumption: 5x the datasheet's worst unit,
 #: +-3 % scale and +-2 % cross-axis, PS-MPU-6000A sec. 6.1; more means the moves or the encoders were wrong).
 MAX_SENSITIVITY_ERROR = 0.15
+#: A fitted E_g entry beyond this is refused (assumption: twice the datasheet's worst unit, +-3 % scale, PS-MPU-6000A
+#: sec. 6.1: a larger term is a disturbed pan move, which the residual cannot see, module doc).
+MAX_FIT_ERROR = 0.06
 
 
 def pan_axis_sensor(tilt_rad: float) -> np.ndarray:
@@ -73,11 +79,15 @@ class GyroCorrection:
     offset_rad_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
-        m = np.asarray(self.matrix_inverse, dtype=float)
+        try:
+            m = np.asarray(self.matrix_inverse, dtype=float)
+            b = np.asarray(self.offset_rad_s, dtype=float)
+        except (TypeError, ValueError):
+            raise bad("GyroCorrection", "matrix_inverse / offset_rad_s", (self.matrix_inverse, self.offset_rad_s),
+                      "a 3x3 matrix and 3 numbers") from None
         if m.shape != (3, 3) or not np.all(np.isfinite(m)) or np.abs(m - np.eye(3)).max() > MAX_SENSITIVITY_ERROR:
             raise bad("GyroCorrection", "matrix_inverse", self.matrix_inverse,
                       f"a finite 3x3 matrix within {MAX_SENSITIVITY_ERROR} of I")
-        b = np.asarray(self.offset_rad_s, dtype=float)
         if b.shape != (3,) or not np.all(np.isfinite(b)) or np.abs(b).max() > math.radians(250.0):
             raise bad("GyroCorrection", "offset_rad_s", self.offset_rad_s, "3 finite numbers, |b| <= 250 deg/s")
         object.__setattr__(self, "_minv", m)

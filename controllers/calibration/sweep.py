@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import brentq
 
-from controllers.calibration.gyro import GyroCorrection, GyroFit, fit_gyro, joint_rotation_increment
+from controllers.calibration.gyro import MAX_FIT_ERROR, GyroCorrection, GyroFit, fit_gyro, joint_rotation_increment
 from controllers.calibration.solver import DEFAULT_FREE, UNOBSERVABLE_ON_LEVEL_BASE, AccelCorrection, AccelFit, fit
 from controllers.core.rotations import R_body_from_chassis, R_body_from_ned, body_from_sensor, euler_from_R
 from controllers.core.units import DEG
@@ -403,6 +403,9 @@ class PowerOnCalibration:
         if f.residual_rms_rad > self.s.max_gyro_residual_rad:
             return f, (f"gyro residual {f.residual_rms_rad / DEG:.3f} deg > {self.s.max_gyro_residual_rad / DEG:.3f}"
                        " deg (did the base move?)")
+        e_max = float(np.abs(f.matrix - np.eye(3)).max())
+        if e_max > MAX_FIT_ERROR:
+            return f, f"a fitted gyro sensitivity term of {e_max:.3f} > {MAX_FIT_ERROR} (did the base move?)"
         try:
             f.correction(bias)
         except ValueError as e:   # validation.ParameterError: beyond MAX_SENSITIVITY_ERROR
@@ -465,7 +468,10 @@ class CalibrationResult:
             out["gyro_bias_dps"] = [float(v) / DEG for v in self.gyro_bias_sensor_rad_s]
             out["gyro_scatter_dps"] = float(self.gyro_scatter_rad_s) / DEG
         g = self.gyro_fit
-        out["gyro_sensitivity"] = {"applied": bool(self.applied and self.gyro_applied), "reason": self.gyro_reason}
+        reason = self.gyro_reason
+        if reason is None and not self.applied:
+            reason = f"the sweep was refused ({self.reason})"
+        out["gyro_sensitivity"] = {"applied": bool(self.applied and self.gyro_applied), "reason": reason}
         if g is not None:
             E = g.matrix - np.eye(3)
             out["gyro_sensitivity"].update({

@@ -109,7 +109,7 @@ class AccelRejectionSettings:
         if not isinstance(self.enabled, bool):
             raise bad("AccelRejectionSettings", "enabled", self.enabled, "True or False")
         v = self.inclination_error_rad
-        if not (isinstance(v, (int, float)) and 0.0 < v <= math.pi):
+        if not (isinstance(v, (int, float)) and not isinstance(v, bool) and 0.0 < v <= math.pi):
             raise bad("AccelRejectionSettings", "inclination_error_rad", v, "an angle in (0, pi] rad")
         _check_positive(self, ("recovery_trigger_s",))
 

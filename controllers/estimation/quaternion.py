@@ -310,6 +310,7 @@ class QuaternionAttitude:
             self._initialized = True
         self.bias = [0.0, 0.0, 0.0]  # FRD body
         self.accel_correction = None  # power-on self-calibration (start_calibrated), cleared at power-on
+        self.gyro_correction = None   # likewise, the gyro's sensitivity matrix
         self.calibrating = s.calibration.calibration_s > 0.0
         self.calibration_still = not self.calibrating
         self._cal = _StillCalibration(s.calibration)
@@ -325,25 +326,28 @@ class QuaternionAttitude:
         self._alpha = [0.0, 0.0, 0.0]
         self._last_down = (0.0, 0.0, 1.0)
 
-    def start_calibrated(self, R_ned_body: np.ndarray, gyro_bias_sensor_rad_s, accel_correction=None) -> None:
+    def start_calibrated(self, R_ned_body: np.ndarray, gyro_bias_sensor_rad_s, accel_correction=None,
+                         gyro_correction=None) -> None:
         """Start from a power-on self-calibration (controllers/calibration/sweep.py) instead of the still window:
         the attitude ``R_ned_body`` (camera FRD -> NED), the gyro bias (sensor frame, clamped to the ZRO
         tolerance) and ``accel_correction`` (an object with ``apply((N, 3)) -> (N, 3)``, e.g.
         controllers.calibration.solver.AccelCorrection: f = M^-1 (a - b)), applied to every later accelerometer
-        sample before the filter uses it (the saturation test stays on the raw register values)."""
+        sample before the filter uses it (the saturation test stays on the raw register values); likewise
+        ``gyro_correction`` (e.g. controllers.calibration.gyro.GyroCorrection: w = M^-1 (g - b) + b) on the gyro."""
         bias = np.asarray(gyro_bias_sensor_rad_s, dtype=float)
         if bias.shape != (3,) or not np.all(np.isfinite(bias)):
             raise bad("QuaternionAttitude.start_calibrated", "gyro_bias_sensor_rad_s", gyro_bias_sensor_rad_s,
                       "3 finite rates [rad/s] (sensor frame)")
-        if accel_correction is not None and not callable(getattr(accel_correction, "apply", None)):
-            raise bad("QuaternionAttitude.start_calibrated", "accel_correction", accel_correction,
-                      "None or an object with apply(accel (N, 3)) -> (N, 3)")
+        for name, c in (("accel_correction", accel_correction), ("gyro_correction", gyro_correction)):
+            if c is not None and not callable(getattr(c, "apply", None)):
+                raise bad("QuaternionAttitude.start_calibrated", name, c, "None or an object with apply((N, 3)) -> (N, 3)")
         self.reset(R_ned_body)
         lim = self.settings.max_bias_rad_s
         bx, by, bz = (min(max(float(v), -lim), lim) for v in (bias[2], bias[1], -bias[0]))  # sensor -> FRD
         self.bias = [bx, by, bz]
         self.calibrating, self.calibration_still = False, True
         self.accel_correction = accel_correction
+        self.gyro_correction = gyro_correction
 
     @property
     def ready(self) -> bool:
@@ -396,6 +400,8 @@ class QuaternionAttitude:
             ok = (np.abs(g) < self._g_lim).all(axis=1) & (np.abs(a) < self._a_lim).all(axis=1) & np.isfinite(t)
         if self.accel_correction is not None:
             a = self.accel_correction.apply(a)
+        if self.gyro_correction is not None:   # after the saturation test, which is the raw registers'
+            g = self.gyro_correction.apply(g)
         a_base = (0.0, 0.0, 0.0)
         if base is not None:
             a_base = base.accel_m_s2()

@@ -327,7 +327,8 @@ class PredictiveStack:
             from controllers.estimation.quaternion import quat_from_R
             cal = self._calib.result if self._calib is not None else None
             if cal is not None and cal.applied:          # keep the power-on calibration's accelerometer correction
-                est.start_calibrated(R_body_from_ned(r.roll_rad, r.pitch_rad, yaw).T, [bx, by, bz], cal.correction())
+                est.start_calibrated(R_body_from_ned(r.roll_rad, r.pitch_rad, yaw).T, [bx, by, bz], cal.correction(),
+                                     self._gyro_fix)
             est.bias = [bz, by, -bx]                     # sensor (X_s, Y_s, Z_s) -> FRD (Z_s, Y_s, -X_s)
             est.q = quat_from_R(R_body_from_ned(r.roll_rad, r.pitch_rad, yaw).T)
             if resumed and r.filter_state is not None:   # exactly the retained quaternion and bias
@@ -431,8 +432,6 @@ class PredictiveStack:
             return self._calibration_step(imu, encoders, t_s)
         self._advance_models(t_s)
         imu, encoders = self._health_inputs(imu, encoders, t_s)
-        if self._gyro_fix is not None and len(imu):   # the sweep's gyro scale / cross-axis fit, after the guard
-            imu = ImuChunk(imu.t_s, self._gyro_fix.apply(imu.gyro_rad_s), imu.accel_m_s2, imu.temperature_c)
         cmd = self._step(imu, encoders, t_s)
         d = cmd.diagnostics
         return self._health_outputs(cmd, t_s, bool(d["calibrating"]), encoders.pan_rad)
@@ -474,6 +473,8 @@ class PredictiveStack:
                 "est_yaw_rad": yaw, "in_keyhole": float(self.in_keyhole), "pan_residual_rad": resid["pan"],
                 "tilt_residual_rad": resid["tilt"]}
         g = np.asarray(imu.gyro_rad_s, dtype=float)
+        if self._gyro_fix is not None and len(imu):   # the sweep's gyro scale / cross-axis fit (the filter: its own)
+            g = self._gyro_fix.apply(g)
         ok = np.all(np.isfinite(g), axis=1) if len(imu) else np.zeros(0, bool)
         if calibrating or not ok.any():
             self.history.clear()
@@ -591,9 +592,10 @@ class PredictiveStack:
         out = {"pan": 0.0, "tilt": 0.0}
         if cal.done:
             r = cal.result
-            if r.applied:
-                self.estimator.start_calibrated(r.R_ned_body_end, r.gyro_bias_sensor_rad_s, r.correction())
             self._gyro_fix = r.gyro_correction()
+            if r.applied:
+                self.estimator.start_calibrated(r.R_ned_body_end, r.gyro_bias_sensor_rad_s, r.correction(),
+                                                self._gyro_fix)
             diag["calibration_residual_mg"] = (r.fit.residual_rms_m_s2 / (1e-3 * STANDARD_GRAVITY_M_S2)
                                                if r.fit is not None else math.nan)
             self.history.clear()

@@ -198,3 +198,9 @@ def test_faults_set_reaches_every_run_and_refuses_a_fault_list(tmp_path, monkeyp
     assert cli.main(["faults", "--set", "faults=[]", "--out", str(tmp_path / "g")]) == cli.EXIT_USAGE
     assert not seen and not (tmp_path / "g").exists()
     assert "--set faults=...: the campaign injects each kind alone" in capsys.readouterr().err
+    assert cli.main(["faults", "--set", 'faults+={kind = "imu_stuck"}', "--out", str(tmp_path / "h")]) == cli.EXIT_USAGE
+    assert not seen and not (tmp_path / "h").exists()
+    monkeypatch.undo()
+    from controllers.core.validation import ParameterError
+    with pytest.raises(ParameterError, match="faults are not allowed"):       # the Python API refuses it too
+        campaign.run_campaign("boat", "predictive", kinds=("imu_stuck",), overrides={"faults+": {}})

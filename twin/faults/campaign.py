@@ -160,6 +160,8 @@ def run_campaign(scenario: str = "boat", controller: str = "predictive", *, seed
     t0 = s.settle_s + DEFAULT_DELAY_S if start_s is None else float(start_s)
     if not (math.isfinite(t0) and t0 >= 0):
         raise ParameterError(f"start_s = {start_s!r} is not allowed; expected a time >= 0 s")
+    if any(k in ("faults", "faults+") for k in (overrides or {})):
+        raise ParameterError("overrides: faults are not allowed; the campaign injects each kind alone (kinds=...)")
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise ParameterError(f"jobs = {jobs!r} is not allowed; expected an integer >= 1")
     faults = [make_fault(k, start_s=t0) for k in kinds]

@@ -370,6 +370,7 @@ def test_the_stacks_sweep_finds_the_gyros_matrix_and_corrects_with_it(start_tilt
     np.testing.assert_allclose(E, Mg - np.eye(3), atol=1e-3)
     w = np.radians([[30.0, -80.0, 150.0]])
     np.testing.assert_allclose(stack._gyro_fix.apply(gyro_bias + w @ Mg.T), gyro_bias + w, atol=D(0.2))
+    assert stack.estimator.gyro_correction is stack._gyro_fix   # the filter corrects with it (after its rail test)
 
 
 def test_a_rocking_base_refuses_the_gyro_fit_too():
@@ -379,3 +380,51 @@ def test_a_rocking_base_refuses_the_gyro_fit_too():
     stack, _, _ = _run_stack_on_a_perfect_plant(b, M, np.zeros(3), lambda t: (D(0.1) * math.sin(w * t), 0.0, 0.0),
                                                 roll_rate=lambda t: D(0.1) * w * math.cos(w * t), gyro_M=a_gyro_unit())
     assert stack.calibration_report()["applied"] is False and stack._gyro_fix is None
+
+
+def test_the_filter_corrects_the_gyro_after_its_saturation_test_on_the_raw_registers():
+    """A unit reading 2 % low on X_s: a raw 247 deg/s (inside the +-250 deg/s rail) is corrected to 252 deg/s and must
+    still be used (the rail is the raw register's); a raw sample at the rail is still rejected; and with the
+    accelerometer out of the loop (k_p = k_i = 0) the filter turns by the corrected rate, not the raw one."""
+    from controllers.estimation.quaternion import QuaternionAttitude, QuaternionSettings
+    M = np.diag([0.98, 1.0, 1.0])
+    corr = GyroCorrection.from_arrays(np.linalg.inv(M), np.zeros(3))
+    f = QuaternionAttitude(QuaternionSettings(k_p_1_s=0.0, k_i_1_s2=0.0))
+    f.start_calibrated(np.eye(3), np.zeros(3), None, corr)
+    t = np.arange(1, 101) * 0.002
+    g = np.tile([D(247.0), 0.0, 0.0], (100, 1))                # X_s up: a turn about the camera's vertical
+    a = np.tile([G, 0.0, 0.0], (100, 1))
+    assert f.update(ImuChunk(t, g, a)) == 100 and f.rejected_samples == 0
+    yaw = f.euler_rpy_rad()[2]
+    assert abs(yaw) == pytest.approx(D(247.0) / 0.98 * 0.2, rel=1e-6)  # 0.2 s at the corrected rate
+    rail = np.tile([D(250.0), 0.0, 0.0], (5, 1))
+    assert f.update(ImuChunk(0.2 + np.arange(1, 6) * 0.002, rail, a[:5])) == 0
+
+
+def test_the_gyro_fit_is_refused_for_too_few_moves_missing_axes_a_residual_or_an_implausible_term():
+    from controllers.calibration.sweep import PowerOnCalibration, _Move
+    cal = PowerOnCalibration(SweepSettings(), {"pan": PAN, "tilt": TILT}, 0.05, 0.008)
+    Mg = a_gyro_unit()
+
+    def moves(K, M=Mg, noise=None):
+        out = []
+        for i, k in enumerate(np.asarray(K, dtype=float)):
+            m = _Move((0.0, 0.0), M @ k + (0.0 if noise is None else noise[i]), 1.0, k.copy())
+            out.append(m)
+        return out
+    K = np.array([[0.0, 1.0, 0.0], [0.0, -0.7, 0.0], [3.0, 0.0, 0.3], [-0.8, 0.0, -3.0], [0.0, 0.5, 0.0]])
+    cal.moves = moves(K)
+    f, why = cal._fit_gyro(np.zeros(3))
+    assert why is None and np.allclose(f.matrix, Mg, atol=1e-12)
+    cal.moves = moves(K)[:2]
+    assert "2 valid moves" in cal._fit_gyro(np.zeros(3))[1]
+    cal.moves = moves(K)
+    cal.moves[2].valid = False                                   # a lost sample in a pan move: X and Z not both seen
+    assert "of 3 gyro axes" in cal._fit_gyro(np.zeros(3))[1]
+    cal.moves = moves(K, noise=np.outer([1, -1, 1, -1, 1], [0.0, D(2.0), 0.0]))   # the base moved in the tilt moves
+    assert "residual" in cal._fit_gyro(np.zeros(3))[1]
+    bumped = Mg.copy()
+    bumped[2, 0] += 0.08                                          # a pan move disturbed: unseen by the residual
+    cal.moves = moves(K, M=bumped)
+    f, why = cal._fit_gyro(np.zeros(3))
+    assert f.residual_rms_rad < 1e-9 and "sensitivity term" in why
