@@ -71,10 +71,20 @@ def _slew_limited(settings_fn):
     return lambda: replace(settings_fn(), output_limit_rad_s=SLEW_LIMIT_RAD_S)
 
 
+#: thesis-ff's acceleration-rejection gate. Assumption 15 deg, not imufusion's default 10 deg: at 10 deg the gate
+#: rejected beam-sea samples whose sway and lever-arm accelerations tilt the specific force beyond it, and the
+#: accepted rest biased the tilt (boat-abeam, seeds 0-4, 60 s: LOS RMS 0.795 -> 0.846 deg, mean jitter 0.591 ->
+#: 0.576 deg); at 15 and 20 deg the same runs are those without the gate, to the bit, and a 300 deg/s base turn,
+#: whose tangential acceleration puts the accelerometer 18-50 deg off, is still held out (recovery 1.30 s at 15 deg,
+#: 1.31 s at 20; docs/faults.md).
+ACCEL_GATE_RAD = math.radians(15.0)
+
+
 def _rejecting_estimator() -> EstimatorSettings:
     """The thesis' estimator with acceleration rejection (controllers/estimation/attitude.py AccelRejectionSettings):
     a fast turn or a slam no longer drags the tilt estimate toward the accelerometer's wrong inclination."""
-    return EstimatorSettings(accel_rejection=AccelRejectionSettings(enabled=True))
+    return EstimatorSettings(accel_rejection=AccelRejectionSettings(enabled=True,
+                                                                    inclination_error_rad=ACCEL_GATE_RAD))
 
 
 @dataclass(frozen=True)
