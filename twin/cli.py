@@ -641,7 +641,10 @@ def cmd_faults(a: argparse.Namespace) -> int:
     if a.controller not in controllers():
         raise UserError(f"unknown controller {a.controller!r}; available: {', '.join(controllers())}")
     load(a.scenario)
-    kinds = [k.strip() for k in a.kinds.split(",")] if a.kinds else None
+    kinds = [k.strip() for k in a.kinds.split(",")] if a.kinds is not None else None
+    if kinds is not None and not all(kinds):
+        raise UserError(f"--kinds {a.kinds!r}: expected a comma list of fault kinds (available: "
+                        f"{', '.join(fault_kinds())}); leave --kinds out for the whole catalogue")
     unknown = [k for k in kinds or () if k not in fault_kinds()]
     if unknown:
         raise UserError(f"--kinds: unknown fault kind {unknown[0]!r}; available: {', '.join(fault_kinds())}")

@@ -551,6 +551,10 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
         warnings.append(f"no statistics: the run ends at {s.duration_s:g} s, before the statistics window opens at "
                         f"{transient - pre_s:g} s ({_settle_text(s)}a {transient - pre_s - s.settle_s:g} s controller "
                         f"start-up); run longer than {transient - pre_s:g} s")
+    for f in fault_list:                       # a fault that never fires would read as survived
+        if f.start_s >= s.duration_s and not getattr(f, "settled", False):
+            warnings.append(f"fault {f.kind} starts at {f.start_s:g} s, at or after the run's end ({s.duration_s:g} s):"
+                            " it was never injected")
     if s.experiment is None:
         reach = desired_out_of_reach(rec.fine, g.tilt_min_rad, g.tilt_max_rad) if st is None else st.metrics.reach
         metrics["desired_out_of_reach"] = reach

@@ -32,6 +32,9 @@ def test_recovers_within_2_s_with_no_nan_and_no_lost_steps(scenario, controller)
         assert r["recovery_s"] is not None and r["recovery_s"] <= RECOVERY_WINDOW_S, r
         assert r["lost_steps"] == 0, r
         assert r["max_cmd_dps"] <= SLEW_LIMIT_DPS + 1e-9, r
+        # the scenario's own commands: at sea (chassis rates <= 12.4 deg/s) far below the 143 deg/s of
+        # predictive's power-on sweep, which max_cmd_dps must not count
+        assert r["max_cmd_dps"] < 100.0, r
         assert r["detected"], (r["kind"], r["false_alarm_signals"])
         assert r["peak_los_error_deg"] < 3.0 * r["threshold_deg"], r
 
@@ -61,8 +64,17 @@ def test_predictive_follows_the_fast_turn_on_the_default_boat_with_its_gyro_cali
         rows[on] = run_campaign("boat", "predictive", seed=0, kinds=("base_fast_turn",),
                                 overrides={"controller.calibration.gyro_sensitivity": on})[0]
     r = rows[True]
-    assert r["reference"] == "settled"       # judged on the boat's new heading (twin/faults/campaign.py)
+    assert r["reference"] == "settled_fault"  # judged on the boat's new heading (twin/faults/campaign.py)
     assert r["finite"] and r["lost_steps"] == 0 and r["max_cmd_dps"] <= SLEW_LIMIT_DPS + 1e-9, r
     assert r["recovery_s"] is not None and r["recovery_s"] <= RECOVERY_WINDOW_S, r
-    off = rows[False]["recovery_s"]
-    assert off is None or off > RECOVERY_WINDOW_S, rows[False]
+    assert rows[False]["recovery_s"] is None, rows[False]   # still above 3.98 s after: not known to hold
+
+
+def test_a_fault_after_the_runs_end_is_warned_about():
+    """A fault that never fires would read as survived: the run says so in metrics.json's warnings."""
+    from twin.faults import make_fault
+    from twin.run import run
+    r = run("still", "thesis-ff", duration_s=1.0, seed=0, baseline=False,
+            faults=[make_fault("encoder_spike", start_s=5.0)])
+    assert any("encoder_spike starts at 5 s" in w and "never injected" in w for w in r.metrics["warnings"])
+    assert r.ticks["fault_encoder_spike"].sum() == 0

@@ -200,6 +200,8 @@ def test_faults_set_reaches_every_run_and_refuses_a_fault_list(tmp_path, monkeyp
     assert "--set faults=...: the campaign injects each kind alone" in capsys.readouterr().err
     assert cli.main(["faults", "--set", 'faults+={kind = "imu_stuck"}', "--out", str(tmp_path / "h")]) == cli.EXIT_USAGE
     assert not seen and not (tmp_path / "h").exists()
+    assert cli.main(["faults", "--kinds", "", "--out", str(tmp_path / "k")]) == cli.EXIT_USAGE   # an empty variable
+    assert not seen and "--kinds '': expected a comma list" in capsys.readouterr().err
     monkeypatch.undo()
     from controllers.core.validation import ParameterError
     with pytest.raises(ParameterError, match="faults are not allowed"):       # the Python API refuses it too

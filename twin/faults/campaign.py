@@ -36,10 +36,11 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from controllers.core.validation import ParameterError
-from twin.faults.catalogue import fault_class, fault_kinds, make_fault
+from twin.faults.catalogue import fault_class, fault_kinds, fault_to_table, make_fault
 
 RECOVERY_WINDOW_S = 2.0     # the issue's target: recovered within 2 s after the fault ends
 HOLD_S = 2.0                # the run goes on this long beyond the recovery window (a recovery must hold)
+MIN_HOLD_S = 0.5            # a later recovery counts only if it holds this long before the run ends (10 ticks)
 ERROR_FACTOR = 2.0          # "within 2x the fault-free LOS error"
 DEFAULT_DELAY_S = 2.0       # the fault starts this long after the scenario's settle time
 
@@ -102,6 +103,8 @@ def evaluate(result, reference, fault) -> dict[str, Any]:
         i = int(above[-1])
         nxt = np.flatnonzero(ok[i + 1:])
         recovery = None if nxt.size == 0 or t[i] >= t_last - 1e-9 else float(t[i + 1 + nxt[0]] - t_end)
+        if recovery is not None and t_last - (t_end + recovery) < MIN_HOLD_S - 1e-9:
+            recovery = None                    # back only in the run's last moments: not known to hold
     lost = lambda r: sum(float((r.metrics.get(a) or {}).get("lost_steps") or 0.0) for a in ("pan", "tilt"))  # noqa
     tt = np.asarray(result.ticks["t_s"], dtype=float) - _clock0(result)
     win = (tt >= fault.start_s) & (tt <= t_end + RECOVERY_WINDOW_S)
@@ -113,7 +116,9 @@ def evaluate(result, reference, fault) -> dict[str, Any]:
         return bool(np.nan_to_num(np.asarray(r.diagnostics[k], dtype=float)[w]).max(initial=0.0) > 0.5)
     false_alarms = [k for k in flags if k in reference.diagnostics and raised(reference, k, win_r)]
     detected = any(raised(result, k, win) for k in flags if k not in false_alarms)
-    cmd = np.abs(np.concatenate([np.asarray(result.ticks[f"{a}_cmd_rad_s"], dtype=float) for a in ("pan", "tilt")]))
+    scen = tt >= -1e-9                         # the scenario's time: not a power-on calibration's own sweep
+    cmd = np.abs(np.concatenate([np.asarray(result.ticks[f"{a}_cmd_rad_s"], dtype=float)[scen]
+                                 for a in ("pan", "tilt")]))
     bad = _new_nonfinite(result, reference)
     return {"kind": fault.kind, "start_s": fault.start_s, "end_s": t_end,
             "peak_los_error_deg": peak if math.isfinite(peak) else None,
@@ -121,14 +126,14 @@ def evaluate(result, reference, fault) -> dict[str, Any]:
             "finite": not bad, "nonfinite_signals": bad, "false_alarm_signals": false_alarms,
             "max_cmd_dps": float(np.degrees(np.nanmax(cmd))) if cmd.size else None,
             "reference_los_rms_deg": ref_rms if math.isfinite(ref_rms) else None,
-            "threshold_deg": thr if math.isfinite(thr) else None, "fault": fault.describe()}
+            "threshold_deg": thr if math.isfinite(thr) else None, "fault": fault_to_table(fault)}
 
 
 def crashed(fault, error: BaseException) -> dict[str, Any]:
     """The row of a run that stopped (a non-finite command, an unstable simulation, a controller's exception)."""
     return {"kind": fault.kind, "start_s": fault.start_s, "end_s": fault.end_s, "peak_los_error_deg": None,
             "recovery_s": None, "lost_steps": None, "detected": False, "finite": False, "nonfinite_signals": [],
-            "max_cmd_dps": None, "reference_los_rms_deg": None, "threshold_deg": None, "fault": fault.describe(),
+            "max_cmd_dps": None, "reference_los_rms_deg": None, "threshold_deg": None, "fault": fault_to_table(fault),
             "error": f"{type(error).__name__}: {' '.join(str(error).split())}"}
 
 
@@ -153,6 +158,7 @@ def run_campaign(scenario: str = "boat", controller: str = "predictive", *, seed
     from scenarios.loader import load
     from twin.run import run
     s = load(scenario)
+    dropped = len(s.faults)
     s = replace(s, faults=())                      # the catalogue alone, not the scenario's own faults
     kinds = tuple(kinds) if kinds else fault_kinds()
     for k in kinds:
@@ -193,7 +199,9 @@ def run_campaign(scenario: str = "boat", controller: str = "predictive", *, seed
     rows = []
     for f, r in zip(faults, results):
         row = r if isinstance(r, dict) else evaluate(r, settled.get(f.kind, reference), f)
-        row["reference"] = "settled" if f.kind in settled else "fault-free"
+        row["reference"] = "settled_fault" if f.kind in settled else "fault-free"
+        if dropped:
+            row["scenario_faults_left_out"] = dropped
         row.update(controller=reference.controller, scenario=s.name, seed=seed, duration_s=length(f))
         rows.append(row)
     return rows
@@ -213,15 +221,18 @@ def table(rows: Sequence[dict]) -> str:
         lines.append((r["kind"], f(r["peak_los_error_deg"]), f(r["recovery_s"]), f"{r['lost_steps']:.0f}",
                       "yes" if r["detected"] else "no", "yes" if r["finite"] else "NO",
                       f(r["max_cmd_dps"], 0)))
-        if r.get("reference") == "settled":
+        if r.get("reference") == "settled_fault":
             notes.append(f"  {r['kind']}: recovery against the run on the new operating point (the turn made before "
                          f"the run: the boat on its new heading), RMS ~{f(r['reference_los_rms_deg'], 3)} deg")
     w = [max(len(str(x[i])) for x in lines) for i in range(len(head))]
     out = ["  ".join(str(x[i]).ljust(w[i]) if i == 0 else str(x[i]).rjust(w[i]) for i in range(len(head)))
            for x in lines]
+    if rows and rows[0].get("scenario_faults_left_out"):
+        notes.append(f"  the scenario's own [[faults]] ({rows[0]['scenario_faults_left_out']}) were left out: each kind "
+                     "runs alone")
     out += notes
     ok = [r for r in rows if not r.get("error")]
-    ok = [r for r in ok if r.get("reference") != "settled"] or ok
+    ok = [r for r in ok if r.get("reference") != "settled_fault"] or ok
     if ok:
         r0 = ok[0]
         out.insert(0, f"{r0['controller']} on {r0['scenario']} (seed {r0['seed']}, faults at {r0['start_s']:.1f} s, "
