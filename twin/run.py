@@ -280,7 +280,15 @@ def make_controller(name: str, s: Scenario, overrides: dict[str, Any], desired_f
                             period_s=period_s, scenario=s.name, truth=truth,
                             drive_limits=None if drive is None else {a: ramp_limits(getattr(drive, a)) for a in ("pan", "tilt")},
                             command_latency_s=0.008 if drive is None else drive.command_latency_s)
-    return make(name, ctx, overrides)
+    try:
+        return make(name, ctx, overrides)
+    except OverrideError as e:                 # the key as the user typed it: controller.<key>
+        msg = str(e)
+        for k in sorted(overrides, key=len, reverse=True):
+            if repr(k) in msg:
+                msg = msg.replace(repr(k), repr(f"controller.{k}"), 1)
+                break
+        raise OverrideError(msg) from None
 
 
 class StillFirst(BaseTrajectory):

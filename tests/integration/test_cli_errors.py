@@ -50,6 +50,7 @@ CASES = [
     (("--seeds", "0-1", "--spawn"), "--spawn with --seeds"),
     (("--seeds", "0-1", "--camera-fps", "5"), "--camera-fps with --seeds"),
     (("--out", ""), "--out '': expected a folder"),        # not silently the default folder
+    (("--set", "controller.nope=1"), "unknown parameter 'controller.nope'"),   # the key as typed, prefix kept
 ]
 
 
