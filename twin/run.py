@@ -368,6 +368,10 @@ def resolve_scenario(scenario: Scenario | str | Path, *, duration_s: float | Non
     """The scenario (a built-in name, a .toml path or a Scenario) with the run's duration, seed and overrides."""
     s = scenario if isinstance(scenario, Scenario) else load(scenario)
     overrides = dict(overrides or {})
+    inner = sorted(k for k in overrides if k.startswith(("faults.", "faults+.")))
+    if inner:
+        raise OverrideError(f"--set {inner[0]}: faults is a list, set whole: --set 'faults=[{{kind = \"...\", "
+                            "start_s = ...}]' replaces the scenario's, --set 'faults+={kind = ...}' appends one")
     faults = _set_faults(s.faults, overrides.pop("faults", None), overrides.pop("faults+", None))
     s = replace(s, duration_s=duration_s if duration_s is not None else s.duration_s,
                 seed=seed if seed is not None else s.seed, overrides={**s.overrides, **overrides}, faults=faults)

@@ -30,7 +30,10 @@ def parse_assignment(text: str) -> tuple[str, Any]:
     if "=" not in text:
         raise OverrideError(f"--set {text!r}: expected dotted.key=value")
     key, _, value = text.partition("=")
-    return key.strip(), parse_value(value.strip())
+    try:
+        return key.strip(), parse_value(value.strip())
+    except OverrideError as e:                 # name the key the value was for
+        raise OverrideError(f"--set {key.strip()}: {e}") from None
 
 
 def _coerce(key: str, current: Any, value: Any) -> Any:

@@ -51,6 +51,8 @@ CASES = [
     (("--seeds", "0-1", "--camera-fps", "5"), "--camera-fps with --seeds"),
     (("--out", ""), "--out '': expected a folder"),        # not silently the default folder
     (("--set", "controller.nope=1"), "unknown parameter 'controller.nope'"),   # the key as typed, prefix kept
+    (("--set", "faults.0.start_s=3"), "--set faults.0.start_s: faults is a list, set whole"),
+    (("--set", "faults=[{kind = encoder_spike}]"), "--set faults: cannot parse value"),   # unquoted TOML string
 ]
 
 
