@@ -178,13 +178,10 @@ def run_campaign(scenario: str = "boat", controller: str = "predictive", *, seed
     reference = run(s, controller, duration_s=max(length(f) for f in faults), **kw)
     settled = {}                                   # a fault that moves the operating point: its own reference
     for f in faults:
-        if (g := f.settled_reference()) is not None:
+        if (ref_s := f.settled_reference(s)) is not None:
             if progress:
                 progress(f"{f.kind} (settled reference)")
-            # the camera built already on its target: the pan turned back by the heading change (no start slew)
-            pan0 = (s.initial_pan_rad - getattr(g, "turn_rad", 0.0) + math.pi) % (2.0 * math.pi) - math.pi
-            settled[f.kind] = run(replace(s, initial_pan_rad=pan0), controller, duration_s=length(f), faults=[g],
-                                  **kw)
+            settled[f.kind] = run(ref_s, controller, duration_s=length(f), **kw)
     work = [(s, controller, f, {**kw, "duration_s": length(f)}) for f in faults]
     if jobs == 1:
         results = []

@@ -85,10 +85,11 @@ class Fault:
     def describe(self) -> dict[str, Any]:
         return {"kind": self.KIND, **dataclasses.asdict(self)}
 
-    def settled_reference(self) -> "Fault | None":
-        """For a fault that moves the operating point for good (a heading change), the same fault completed before
-        the run starts: the reference the recovery is judged against (twin/faults/campaign.py). None: the
-        fault-free run is the reference (every fault that ends leaves the system where it was)."""
+    def settled_reference(self, scenario: Any) -> Any:
+        """For a fault that moves the operating point for good (a heading change): the scenario (scenarios.loader
+        Scenario) of the reference the recovery is judged against (twin/faults/campaign.py), the system already
+        on the new operating point from the start. None: the fault-free run is the reference (every fault that
+        ends leaves the system where it was)."""
         return None
 
 
@@ -529,8 +530,11 @@ class BaseFastTurn(Fault):
     def active(self, t_s: float) -> bool:
         return not self.settled and super().active(t_s)
 
-    def settled_reference(self) -> "BaseFastTurn":
-        return dataclasses.replace(self, settled=True)
+    def settled_reference(self, scenario: Any) -> Any:
+        """The boat already turned (this turn, ``settled``) and the camera built on its target: the pan turned back
+        by the heading change, so the reference run starts without a slew."""
+        pan0 = (scenario.initial_pan_rad - self.turn_rad + math.pi) % (2.0 * math.pi) - math.pi
+        return dataclasses.replace(scenario, initial_pan_rad=pan0, faults=(dataclasses.replace(self, settled=True),))
 
     @property
     def turn_rad(self) -> float:

@@ -276,8 +276,13 @@ def test_a_settled_turn_is_the_turned_boat_from_the_start_and_never_active():
     sea's motion); the settled fault is never active and is a TOML key like any other."""
     from scenarios.motion.base import StillBase
     from scenarios.motion.boat import BoatMotion
+    from scenarios.loader import load
     f = make_fault("base_fast_turn", start_s=3.0)
-    g = f.settled_reference()
+    ref = load("boat")
+    ref = f.settled_reference(ref)
+    (g,) = ref.faults
+    # the camera built on its target: pan + the boat's new heading = the old pan (0 on the boat)
+    assert math.remainder(ref.initial_pan_rad + f.turn_rad, 2 * math.pi) == pytest.approx(0.0, abs=1e-12)
     assert g.settled and not f.settled and g.turn_rad == f.turn_rad
     assert not any(g.active(t) for t in np.arange(0.0, 6.0, 0.05)) and f.active(3.5)
     t = np.linspace(0.0, 10.0, 1001)
