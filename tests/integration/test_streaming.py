@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 import twin.run as tr
+from controllers.core.overrides import flatten
 from twin.evaluation import streaming as S
 from twin.evaluation.metrics import _stats, compute_metrics, desired_out_of_reach
 
@@ -27,20 +28,9 @@ EXACT = ("los_error_deg.max", "los_error_deg.p95", "roll_error_deg.max", "image_
 _CLOCK = {"wall_s", "realtime_factor"}
 
 
-def _flat(d, prefix=""):
-    out = {}
-    for k, v in d.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, dict):
-            out.update(_flat(v, key + "."))
-        else:
-            out[key] = v
-    return out
-
-
 def _assert_same_metrics(whole: dict, streamed: dict) -> None:
-    a = _flat({k: v for k, v in whole.items() if k not in _CLOCK})
-    b = _flat({k: v for k, v in streamed.items() if k not in _CLOCK})
+    a = flatten({k: v for k, v in whole.items() if k not in _CLOCK})
+    b = flatten({k: v for k, v in streamed.items() if k not in _CLOCK})
     assert a.keys() == b.keys()
     for k, x in a.items():
         y = b[k]
