@@ -75,11 +75,12 @@ def timed(targets, acc: dict[str, float]):
 
 
 def hold_split(cfg, s) -> tuple[float, float]:
-    """(whole run, compiled kernel alone) wall seconds of the hold run, best of two."""
+    """(whole run, compiled kernel alone) wall seconds of the hold run, best of two. The hold controller runs in
+    blocks of ticks (Twin._run_open_loop: kernel.ticks), a tick-by-tick run calls kernel.substeps."""
     import twin.loop.kernel as K
     best = None
     for _ in range(2):
-        with timed([(K, "substeps", "kernel")], defaultdict(float)) as acc:
+        with timed([(K, "substeps", "kernel"), (K, "ticks", "kernel")], defaultdict(float)) as acc:
             twin = Twin(cfg, s.make_base(), seed=0)
             t0 = time.perf_counter()
             twin.run(HoldController(), DUR)

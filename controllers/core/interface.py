@@ -169,6 +169,8 @@ class HoldController:
     name = "hold"
     signals: tuple[str, ...] = ()
     mcu = None
+    #: what step() returns whatever its inputs: a loop may run several ticks at once (the twin does, docs/speed.md)
+    constant_command = Command(0.0, 0.0)
 
     def __init__(self, period_s: float = 0.05) -> None:
         self.period_s = float(period_s)

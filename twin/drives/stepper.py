@@ -104,9 +104,39 @@ class AxisDrive:
 
         Entry k is the command at the start of step k (time (step_index + k) dt), quantized to microsteps.
         """
+        xs, vs, _ = self._sample_plan(step_index, n)
+        return self._rotor_x(xs[:n]), vs[:n] * self.ratio
+
+    def plan_ticks(self, step_index: int, n: int, n_ticks: int, sent_steps: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`plan` for ``n_ticks`` ticks of ``n`` steps in one call, with the commands of all of them already
+        queued (``sent_steps``: the step each was sent at, ascending, as :meth:`command` got them). The ramp is
+        sampled with the same sequential time sums as tick by tick, so the commands are the same numbers. Also
+        returns, per tick, what :meth:`plan` leaves behind for DrivePart.publish: the ramp's rate [rad/s of the
+        axis] and ``last_target_rad_s`` after that tick's plan (a command counts there once it was sent by the
+        tick and arrived by its end)."""
+        N = n * n_ticks
+        xs, vs, taken = self._sample_plan(step_index, N)
+        ramp_v = vs[n::n].copy()
+        targets = np.empty(n_ticks)
+        last, q = self._target_before, 0
+        for b in range(n_ticks):
+            end, start = (b + 1) * n, step_index + b * n
+            while q < len(taken) and taken[q][0] <= end and taken[q][1] - self.latency_steps <= start:
+                last = taken[q][2]
+                q += 1
+            targets[b] = last
+        return self._rotor_x(xs[:N]), vs[:N] * self.ratio, ramp_v, targets
+
+    def _sample_plan(self, step_index: int, n: int) -> tuple[np.ndarray, np.ndarray, list]:
+        """The ramp sampled at steps step_index .. step_index + n (n + 1 entries: x [rad], v [rad/s] of the axis,
+        entry 0 the current state), taking the queued commands as they arrive; returns the commands taken as
+        (step offset, arrival step, target)."""
         xs, vs = np.empty(n + 1), np.empty(n + 1)
         xs[0], vs[0] = self.ramp.x, self.ramp.v
         done = 0
+        taken = []
+        self._target_before = self.last_target_rad_s
         while done < n:
             nxt = n
             if self._pending and self._pending[0][0] < step_index + n:
@@ -116,15 +146,18 @@ class AxisDrive:
                 xs[done + 1:nxt + 1], vs[done + 1:nxt + 1] = x, v
                 done = nxt
             if self._pending and self._pending[0][0] <= step_index + done:
-                _, target = self._pending.popleft()
+                arrival, target = self._pending.popleft()
+                taken.append((done, arrival, target))
                 self.last_target_rad_s = target
                 if self.position_mode:
                     self.ramp.set_target_position(target)
                 else:
                     self.ramp.set_target(target)
+        return xs, vs, taken
+
+    def _rotor_x(self, x_axis_rad: np.ndarray) -> np.ndarray:
         q = self.microstep_rad
-        rotor_x = np.round((xs[:n] * self.ratio + self.rotor_offset_rad) / q) * q
-        return rotor_x, vs[:n] * self.ratio
+        return np.round((x_axis_rad * self.ratio + self.rotor_offset_rad) / q) * q
 
     def bind(self, data, q_rotor: int, v_rotor: int, act_position: int, act_torque: int) -> None:
         """Attach to the MuJoCo data: the rotor joint's qpos/qvel addresses and the two actuators (the implicit

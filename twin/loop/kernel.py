@@ -34,8 +34,8 @@ from numba import njit, types
 from numba.extending import intrinsic
 
 # ------------------------------------------------------------------ libmujoco's entry points
-_ENTRY_POINTS = ("mj_step", "mj_kinematics", "mj_comVel", "mj_rnePostConstraint", "mj_sensorAcc")
-F_STEP, F_KINEMATICS, F_COMVEL, F_RNEPOST, F_SENSORACC = range(len(_ENTRY_POINTS))
+_ENTRY_POINTS = ("mj_step", "mj_kinematics", "mj_comVel", "mj_rnePostConstraint", "mj_sensorAcc", "mj_fullM")
+F_STEP, F_KINEMATICS, F_COMVEL, F_RNEPOST, F_SENSORACC, F_FULLM = range(len(_ENTRY_POINTS))
 
 
 def _libmujoco() -> ctypes.CDLL:
@@ -74,6 +74,36 @@ def _call_md(typingctx, fn_addr, m_addr, d_addr):
         return context.get_dummy_value()
 
     return sig, codegen
+
+
+@intrinsic
+def _call_mdp(typingctx, fn_addr, m_addr, d_addr, p_addr):
+    """Call ``void f(const mjModel*, const mjData*, mjtNum*)`` at address fn_addr (mj_fullM, MuJoCo >= 3.3)."""
+    sig = types.void(types.int64, types.int64, types.int64, types.int64)
+
+    def codegen(context, builder, signature, args):
+        fa, ma, da, pa = args
+        vp = ir.IntType(8).as_pointer()
+        fnty = ir.FunctionType(ir.VoidType(), [vp, vp, vp])
+        fptr = builder.inttoptr(fa, fnty.as_pointer())
+        builder.call(fptr, [builder.inttoptr(ma, vp), builder.inttoptr(da, vp), builder.inttoptr(pa, vp)])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+# ------------------------------------------------------------------ the base servo's feed-forward (twin/drives/base_servo.py)
+@njit(cache=True)
+def base_feedforward(M, dof0, bias, qd, qdd, kv, out, k0, k1):
+    """BaseDrive.feedforward for rows k0 .. k1-1, in its order: out[k, i] = ((qdd[k, 0] M[i, 0] + qdd[k, 1] M[i, 1]
+    + ... + qdd[k, 5] M[i, 5]) + bias[i]) + qd[k, i] kv[i], M and bias over the base's six consecutive dofs."""
+    for k in range(k0, k1):
+        for i in range(6):
+            r = dof0 + i
+            acc = qdd[k, 0] * M[r, dof0]
+            for c in range(1, 6):
+                acc = acc + qdd[k, c] * M[r, dof0 + c]
+            out[k, i] = (acc + bias[r]) + qd[k, i] * kv[i]
 
 
 # ------------------------------------------------------------------ the stepper (twin/drives/stepper.py), same math
@@ -211,3 +241,55 @@ def substeps(fn, m_addr, d_addr, k0, k1, s0, t_s, h, inv_h, n_truth, n_enc,
             enc_buf[n_read, 2] = qpos[q_tilt]
             n_read += 1
     return t_s, j, n_read
+
+
+# ------------------------------------------------------------------ several ticks of an open-loop controller
+#: tick_rec's columns: each axis' joint and rotor angle and lost steps at the tick's start, before its first step
+R_PAN, R_PAN_ROTOR, R_PAN_LOST, R_TILT, R_TILT_ROTOR, R_TILT_LOST = range(6)
+
+
+@njit(cache=True)
+def ticks(fn, m_addr, d_addr, n_ticks, n_tick, s0, t_s, h, inv_h, n_truth, n_enc,
+          ctrl, qfrc, qpos, qvel, qacc, sensordata, xpos, xquat,
+          M_addr, M, qfrc_bias, kv, qd, qdd, ff,
+          b_act0, b_dof0, q_ref,
+          px, pv, tx, tv, drv_p, drv_s,
+          g0, a0, raw, raw_t,
+          body_ids, truth_t, truth_pos, truth_quat,
+          v_scratch, reads, enc_buf, q_pan, q_tilt, q_pan_rotor, q_tilt_rotor, tick_rec):
+    """``n_ticks`` whole ticks in one call, for a controller whose commands do not depend on its inputs (the
+    drives' plans for all of them are made before): per tick, the state the recorder keeps at its start
+    (``tick_rec``), the base feed-forward at that state (mj_fullM into M at M_addr, :func:`base_feedforward`: what
+    BaseServoPart.before_tick does), then :func:`substeps`. Rows are the block's steps (tick i: i n_tick ..
+    (i + 1) n_tick - 1). Returns (time after the last step, truth rows written, encoder instants written, ticks
+    run): the run stops after a tick whose state is no longer finite or whose speed passes 1e4 (Twin._check_stable's
+    bounds), for the caller to raise."""
+    j = 0
+    n_read = 0
+    nv = qvel.shape[0]
+    nq = qpos.shape[0]
+    for i in range(n_ticks):
+        k0 = i * n_tick
+        tick_rec[i, R_PAN] = qpos[q_pan]
+        tick_rec[i, R_PAN_ROTOR] = qpos[q_pan_rotor]
+        tick_rec[i, R_PAN_LOST] = drv_s[0, S_LOST]
+        tick_rec[i, R_TILT] = qpos[q_tilt]
+        tick_rec[i, R_TILT_ROTOR] = qpos[q_tilt_rotor]
+        tick_rec[i, R_TILT_LOST] = drv_s[1, S_LOST]
+        _call_mdp(fn[F_FULLM], m_addr, d_addr, M_addr)
+        base_feedforward(M, b_dof0, qfrc_bias, qd, qdd, kv, ff, k0, k0 + n_tick)
+        t_s, j, nr = substeps(fn, m_addr, d_addr, k0, k0 + n_tick, s0, t_s, h, inv_h, n_truth, n_enc,
+                              ctrl, qfrc, qpos, qvel, qacc, sensordata, xpos, xquat, b_act0, b_dof0, q_ref, ff,
+                              px, pv, tx, tv, drv_p, drv_s, g0, a0, raw, raw_t, body_ids, truth_t, truth_pos,
+                              truth_quat, j, v_scratch, reads, enc_buf[n_read:], q_pan, q_tilt)
+        n_read += nr
+        bad = False
+        for c in range(nv):
+            if not abs(qvel[c]) <= 1e4:          # NaN too
+                bad = True
+        qs = 0.0
+        for c in range(nq):
+            qs += qpos[c]
+        if bad or not math.isfinite(qs):
+            return t_s, j, n_read, i + 1
+    return t_s, j, n_read, n_ticks

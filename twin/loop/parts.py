@@ -50,8 +50,9 @@ class BaseServoPart:
     #: reach past the end of the run)
     BLOCK_TICKS = 20
 
-    def __init__(self, physics, trajectory, schedule):
+    def __init__(self, physics, trajectory, schedule, compiled: bool = False):
         self.drive = BaseDrive(physics)
+        self.compiled = compiled             # the feed-forward's product compiled (twin/loop/kernel.py, same bits)
         self.physics, self.trajectory = physics, trajectory
         self.n_tick = schedule.n_tick
         self.nodes = np.arange(0, schedule.n_tick + 1, schedule.n_truth)
@@ -70,6 +71,15 @@ class BaseServoPart:
         self._blk = tuple(np.matmul(self.W, x.reshape(B, k, 6)) for x in (q_n, qd_n, qdd_n))
         self._blk_s0 = step_index
 
+    def rows(self, step_index: int, h: float, n_ticks: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q_ref, qd_ref, qdd_ref), each (n_ticks n_tick, 6), for the ticks from step_index (at most BLOCK_TICKS):
+        the rows :meth:`before_tick` hands out one tick at a time (a block from step_index, sampled anew unless it
+        is the current one: the same numbers either way)."""
+        if self._blk is None or self._blk_s0 != step_index:
+            self._block(step_index, h)
+        n = n_ticks * self.n_tick
+        return tuple(x.reshape(-1, 6)[:n] for x in self._blk)
+
     def before_tick(self, step_index: int, h: float) -> None:
         j, r = divmod(step_index - self._blk_s0, self.n_tick)
         if self._blk is None or step_index < self._blk_s0 or r or j >= self.BLOCK_TICKS:
@@ -77,7 +87,7 @@ class BaseServoPart:
             j = 0
         q, qd, qdd = self._blk
         self.q_ref, qd_ref, qdd_ref = q[j], qd[j], qdd[j]
-        self.ff = self.drive.feedforward(qd_ref, qdd_ref)
+        self.ff = self.drive.feedforward(qd_ref, qdd_ref, self.compiled)
 
     def publish(self, T, i: int) -> None:
         T["base_ref_q"][i] = self.q_ref[0]
@@ -122,10 +132,16 @@ class ImuPart:
     def read(self) -> ImuChunk:
         if not self.filled:
             return ImuChunk.empty()
-        t, g, a = self.sensor.process(self.raw_t, self.raw[:, 0:3], self.raw[:, 3:6])
+        t, g, a = self.process(self.raw_t, self.raw)
+        return ImuChunk(t, g, a, self.sensor.temp_out_c)   # TEMP_OUT read once per tick (not in the FIFO)
+
+    def process(self, raw_t: np.ndarray, raw: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The sensor model on raw samples (any number of ticks' worth: its output does not depend on the chunking,
+        twin/sensors/imu.py), kept for the run's stream."""
+        t, g, a = self.sensor.process(raw_t, raw[:, 0:3], raw[:, 3:6])
         if self.keep and len(t):
             self.chunks.append((t, g, a))
-        return ImuChunk(t, g, a, self.sensor.temp_out_c)   # TEMP_OUT read once per tick (not in the FIFO)
+        return t, g, a
 
     def publish(self, T, i: int) -> None:
         pass                                  # the 500 Hz stream is recorded whole (stream()), not per tick

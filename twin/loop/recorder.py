@@ -149,6 +149,26 @@ class Recorder:
                 self._diag_keys.append(k)
             arr[i] = float(v)
 
+    def tick_rows(self, i: int, columns: dict[str, np.ndarray]) -> None:
+        """Rows i .. i + n - 1 at once (the twin running several ticks of an open-loop controller per call,
+        Twin._run_open_loop): ``columns`` holds every tick column but the controller's (it published nothing; those
+        stay NaN), each with n rows, as :meth:`tick` would have written them one by one."""
+        missing = self._spec.keys() - columns.keys() - set(_CONTROLLER_TICK_SIGNALS.values()) - {"est_euler_rad"}
+        extra = columns.keys() - self._spec.keys()
+        if missing or extra:
+            raise ValueError(f"Recorder.tick_rows: columns missing {sorted(missing)}, unknown {sorted(extra)}")
+        a = i - self.first_tick - self._seg_start
+        for k, v in columns.items():
+            self.ticks[k][a:a + len(v)] = v
+
+    def fine_rows(self, i: int, t_s: np.ndarray, pos: np.ndarray, quat: np.ndarray) -> None:
+        """The truth samples of ticks i, i + 1, ... at once (i: the run's tick, 0-based; :meth:`fine_tick`'s rows)."""
+        a = (i - self._seg_start) * self._fine_per_tick
+        n = len(t_s)
+        self._fine_t[a:a + n] = t_s
+        self._fine_pos[a:a + n] = pos
+        self._fine_quat[a:a + n] = quat
+
     def fine_tick(self, i: int, truth) -> None:
         """Copy tick i's truth samples (i: the run's tick, 0-based; world-frame poses at 200 Hz) from the truth
         part's buffer."""

@@ -105,7 +105,7 @@ class Twin:
         """The loop's parts, fresh (power-on state). A new sensor is one part and one line here."""
         mc, cfg, sch, d = self.config.model, self.config, self.schedule, self.d
         g = mc.gimbal
-        self.base_part = BaseServoPart(self.physics, self.base_trajectory, sch)
+        self.base_part = BaseServoPart(self.physics, self.base_trajectory, sch, compiled=cfg.kernel == "numba")
         self.base = self.base_part.drive
         self.drives = {"pan": AxisDrive(mc.drive.pan, g.pan_ratio, self.h, sch.n_latency),
                        "tilt": AxisDrive(mc.drive.tilt, g.tilt_ratio, self.h, sch.n_latency)}
@@ -398,8 +398,11 @@ class Twin:
         if self.faults is not None:
             self._check_restartable(port)
         last = Command(0.0, 0.0)
+        open_loop = self._open_loop_command(port, eis_part, streaming)
         try:
-            for i in range(n_ticks):
+            if open_loop is not None:
+                self._run_open_loop(open_loop, rec, n_ticks, progress)
+            for i in range(n_ticks if open_loop is None else 0):
                 imu, enc, t_s = self.observe()
                 if eis_part is not None:       # the EIS gets the MCPU's inputs only (twin/loop/eis_part.py)
                     eis_part.tick(imu, enc, t_s)
@@ -418,6 +421,131 @@ class Twin:
         if frames_ is not None:
             rec.camera_frames = frames_
         return rec
+
+    # ------------------------------------------------------------------ several ticks per compiled call (docs/speed.md)
+    def _open_loop_command(self, port, eis_part, streaming) -> Command | None:
+        """The command of a controller that declares it does not depend on its inputs (``constant_command``: what
+        its step() returns every tick, e.g. HoldController), when the run can go several ticks per compiled call:
+        the compiled kernel and no camera view, EIS, streaming, faults or MCU part. None: tick by tick."""
+        c = getattr(port.controller, "constant_command", None)
+        if (c is None or self._kernel_args is None or self._view is not None or eis_part is not None
+                or streaming is not None or self.faults is not None or port.mcu is not None):
+            return None
+        if not isinstance(c, Command) or c.diagnostics or c.trajectory is not None or not (
+                math.isfinite(c.pan_rate_rad_s) and math.isfinite(c.tilt_rate_rad_s)):
+            raise TypeError(f"controller {port.name!r}: constant_command must be a finite Command without diagnostics "
+                            f"or trajectory, got {c!r}")
+        return c
+
+    def _open_loop_buffers(self, n_ticks: int) -> dict:
+        """Scratch for :meth:`_run_open_loop`'s blocks of up to ``n_ticks`` ticks (made once per twin)."""
+        buf = getattr(self, "_ol_buf", None)
+        if buf is None or buf["n_ticks"] != n_ticks:
+            n, nv, nb = n_ticks * self.n_tick, self.m.nv, len(self.truth.FINE_BODIES)
+            nf = n_ticks * (self.n_tick // self.n_truth)
+            buf = self._ol_buf = dict(
+                n_ticks=n_ticks, raw=np.empty((n, 6)), raw_t=np.empty(n), ff=np.empty((n, 6)), M=np.zeros((nv, nv)),
+                truth_t=np.full(nf, np.nan), truth_pos=np.full((nf, nb, 3), np.nan),
+                truth_quat=np.full((nf, nb, 4), np.nan), enc=np.empty((n // self.n_enc + 2, 3)),
+                tick_rec=np.empty((n_ticks, 6)))
+            buf["M_addr"] = int(buf["M"].ctypes.data)
+        return buf
+
+    def _run_open_loop(self, cmd: Command, rec: Recorder, n_ticks: int, progress) -> None:
+        """The run's ticks in blocks of BaseServoPart.BLOCK_TICKS, one compiled call each (twin/loop/kernel.py
+        ``ticks``), for a controller whose command does not depend on its inputs: the same numbers as tick by tick
+        (tests/unit/twin/test_open_loop_blocks.py). Before a block: the MPU-6050 model on the previous block's
+        samples (its output does not depend on the chunking), the commands of all its ticks queued and both
+        drives' plans made at once (the same ramp time sums), the base references of the block. After it: the
+        encoders' readings (their noise streams in time order), and the recorder's rows, as each tick would have
+        published them at its start."""
+        from twin.loop import kernel as K
+        ka, n, h, d = self._kernel_args, self.n_tick, self.h, self.d
+        B = self.base_part.BLOCK_TICKS
+        buf = self._open_loop_buffers(B)
+        bp, imu, enc = self.base_part, self.imu_part, self.encoder_part
+        (dpan, dtilt), drv_s = (dp.drive for dp in self.drive_parts), ka["drv_s"]
+        npt, qa = n // self.n_truth, self.qadr
+        u = (cmd.pan_rate_rad_s, cmd.tilt_rate_rad_s)
+        imu.read()                     # what the first tick reads: the samples of the tick before this run, if any
+        prev, i = 0, 0
+        while i < n_ticks:
+            nb = min(B, n_ticks - i)
+            N, s0, i_twin = nb * n, self.step_index, self.tick_index
+            if prev:                   # what each tick of the previous block read at the next one's start
+                imu.process(buf["raw_t"][:prev], buf["raw"][:prev])
+            sent = s0 + n * np.arange(nb)
+            plans = []
+            for dp, u_axis in zip(self.drive_parts, u):
+                for s in sent.tolist():
+                    dp.drive.command(s, u_axis)
+                plans.append(dp.drive.plan_ticks(s0, n, nb, sent))
+            (px, pv, pan_v, pan_tgt), (tx, tv, tilt_v, tilt_tgt) = plans
+            q_ref, qd, qdd = bp.rows(s0, h, nb)
+            dpan.kernel_state(drv_s[0])
+            dtilt.kernel_state(drv_s[1])
+            t_end, nf, n_read, done = K.ticks(
+                ka["fn"], ka["m_addr"], ka["d_addr"], nb, n, s0, d.time, h, 1.0 / h, self.n_truth, self.n_enc,
+                *ka["views"], buf["M_addr"], buf["M"], d.qfrc_bias, bp.drive.kv, qd, qdd, buf["ff"],
+                ka["b_act0"], ka["b_dof0"], q_ref, px, pv, tx, tv, ka["drv_p"], drv_s, self.gyro_adr,
+                self.accel_adr, buf["raw"], buf["raw_t"], ka["body_ids"], buf["truth_t"], buf["truth_pos"],
+                buf["truth_quat"], ka["v_scratch"], ka["reads"], buf["enc"], qa["pan"], qa["tilt"], qa["pan_motor"],
+                qa["tilt_motor"], buf["tick_rec"])
+            dpan.kernel_load(drv_s[0])
+            dtilt.kernel_load(drv_s[1])
+            if done < nb or t_end != d.time:
+                self._check_stable((s0 + (done - 1) * n) * h)
+                raise RuntimeError(f"the compiled kernel's clock {t_end!r} s differs from MuJoCo's {d.time!r} s; "
+                                   "run with TwinConfig(kernel='python') (PTZ_TWIN_KERNEL=python)")
+            # the encoders' readings in time order (steps that are multiples of n_enc, in (s0, s0 + N]); the one in
+            # effect at a tick's start is the last at or before it
+            first_e = (s0 // self.n_enc + 1) * self.n_enc
+            if n_read != len(range(first_e, s0 + N + 1, self.n_enc)):
+                raise RuntimeError(f"the compiled kernel read the encoders {n_read} times in steps {s0}..{s0 + N}")
+            enc_t = np.empty((nb, 2))
+            latest, r = enc.latest, 0
+            for b in range(nb):
+                start = s0 + b * n
+                while r < n_read and first_e + r * self.n_enc <= start:
+                    t_r, q_pan, q_tilt = buf["enc"][r]
+                    latest = enc.read_angles(float(t_r), float(q_pan), float(q_tilt))
+                    r += 1
+                enc_t[b] = latest.pan_rad, latest.tilt_rad
+            for r in range(r, n_read):
+                t_r, q_pan, q_tilt = buf["enc"][r]
+                enc.read_angles(float(t_r), float(q_pan), float(q_tilt))
+            tr_, tq, tp = buf["tick_rec"][:nb], buf["truth_quat"][:nf:npt], buf["truth_pos"][:nf:npt]
+            rec.tick_rows(i_twin, {
+                "t_s": (s0 + n * np.arange(nb)) * h, "pan_cmd_rad_s": np.full(nb, u[0]),
+                "tilt_cmd_rad_s": np.full(nb, u[1]), "base_ref_q": q_ref[:N:n],
+                "pan_rad": tr_[:, K.R_PAN], "pan_rotor_rad": tr_[:, K.R_PAN_ROTOR], "pan_target_rad_s": pan_tgt,
+                "pan_ramp_rate_rad_s": pan_v, "pan_lost_steps": tr_[:, K.R_PAN_LOST],
+                "tilt_rad": tr_[:, K.R_TILT], "tilt_rotor_rad": tr_[:, K.R_TILT_ROTOR], "tilt_target_rad_s": tilt_tgt,
+                "tilt_ramp_rate_rad_s": tilt_v, "tilt_lost_steps": tr_[:, K.R_TILT_LOST],
+                "pan_encoder_rad": enc_t[:, 0], "tilt_encoder_rad": enc_t[:, 1],
+                "_cam_xquat_world_wxyz": tq[:, 3], "_base_xquat_world_wxyz": tq[:, 0], "_base_xpos_world_m": tp[:, 0]})
+            rec.fine_rows(i, buf["truth_t"][:nf], buf["truth_pos"][:nf], buf["truth_quat"][:nf])
+            self.step_index, self.tick_index, prev = s0 + N, i_twin + nb, N
+            self._check_stable((s0 + N - n) * h)
+            # the last tick's state, as tick by tick leaves it
+            last = slice(N - n, N)
+            bp.q_ref, bp.ff = q_ref[last], buf["ff"][last].copy()
+            for dp, x, v in zip(self.drive_parts, (px, tx), (pv, tv)):
+                dp.x, dp.v = x[last], v[last]
+            for b in range(nb):
+                i += 1
+                if progress is not None:
+                    progress(i, n_ticks)
+        if prev:                       # the last tick's samples wait for the next observe(), as tick by tick
+            imu.process(buf["raw_t"][:prev - n], buf["raw"][:prev - n])
+            imu.raw[:], imu.raw_t[:] = buf["raw"][prev - n:prev], buf["raw_t"][prev - n:prev]
+            imu.filled = True
+        if prev:                       # the truth part's buffer holds the last tick's samples, as tick by tick
+            tb = self.truth
+            tb.t[:], tb.pos[:], tb.quat[:] = (buf[k][prev // self.n_truth - npt:prev // self.n_truth]
+                                             for k in ("truth_t", "truth_pos", "truth_quat"))
+            tb.j = npt
+        self._inputs = None
 
     def _mcpu_tick(self, port, imu, enc, t_s: float, last: Command) -> Command:
         """The controller's step, or (a skipped tick, a restart's downtime) the last command again, which the
