@@ -74,18 +74,36 @@ def timed(targets, acc: dict[str, float]):
             setattr(obj, name, f)
 
 
-def hold_split(cfg, s) -> tuple[float, float]:
-    """(whole run, compiled kernel alone) wall seconds of the hold run, best of two. The hold controller runs in
-    blocks of ticks (Twin._run_open_loop: kernel.ticks), a tick-by-tick run calls kernel.substeps."""
+def hold_split(cfg, s) -> tuple[float, float, float]:
+    """(whole run, compiled kernel alone, sea) wall seconds of the hold run, best of two. The hold controller runs in
+    blocks of ticks (Twin._run_open_loop: kernel.ticks), a tick-by-tick run calls kernel.substeps; the sea is the
+    base trajectory's sampling (BaseServoPart._block: the boat's wave components at the 200 Hz nodes), which the
+    bare replay does not do."""
     import twin.loop.kernel as K
+    import twin.loop.parts as P
     best = None
     for _ in range(2):
-        with timed([(K, "substeps", "kernel"), (K, "ticks", "kernel")], defaultdict(float)) as acc:
+        with timed([(K, "substeps", "kernel"), (K, "ticks", "kernel"), (P.BaseServoPart, "_block", "sea")],
+                   defaultdict(float)) as acc:
             twin = Twin(cfg, s.make_base(), seed=0)
             t0 = time.perf_counter()
             twin.run(HoldController(), DUR)
-            run = (time.perf_counter() - t0, acc["kernel"])
+            run = (time.perf_counter() - t0, acc["kernel"], acc["sea"])
         best = run if best is None or run[0] < best[0] else best
+    return best
+
+
+def closed_loop_split(controller: str) -> tuple[float, float, float]:
+    """(whole run, compiled kernel, sea) wall seconds of a closed-loop run on the boat, best of two: the kernel and
+    the sea alone bound its real-time factor whatever the loop's Python costs."""
+    import twin.loop.kernel as K
+    import twin.loop.parts as P
+    best = None
+    for _ in range(2):
+        with timed([(K, "substeps", "kernel"), (P.BaseServoPart, "_block", "sea")], defaultdict(float)) as acc:
+            r = run("boat", controller, duration_s=DUR, baseline=False)
+            one = (DUR / r.metrics["realtime_factor"], acc["kernel"], acc["sea"])
+        best = one if best is None or one[0] < best[0] else best
     return best
 
 
@@ -159,9 +177,11 @@ def main() -> None:
     Twin(cfg, s.make_base(), seed=0).run(HoldController(), 0.1)     # numba: load (or compile) the kernel
     res["first_call_s"] = time.perf_counter() - t0
 
-    whole_s, kernel_s = hold_split(cfg, s)
+    whole_s, kernel_s, sea_s = hold_split(cfg, s)
     res["hold_rtf"] = rtf(DUR, whole_s)
     res["hold_kernel_only_rtf"] = rtf(DUR, kernel_s)
+    res["hold_kernel_and_sea_rtf"] = rtf(DUR, kernel_s + sea_s)
+    res["sea_ms_per_sim_s"] = 1e3 * sea_s / DUR
     n_ticks = DUR / cfg.model.loop.controller_dt_s
     res["hold_python_us_per_tick"] = (whole_s - kernel_s) / n_ticks * 1e6
     replay_s, res["bare_replay_identical"] = bare_replay(cfg, s)
@@ -175,6 +195,7 @@ def main() -> None:
     res["bare_static_rtf"] = rtf(DUR, best)
     res["hold_over_bare"] = res["hold_rtf"] / res["bare_rtf"]
     res["hold_over_bare_ceiling"] = res["hold_kernel_only_rtf"] / res["bare_rtf"]
+    res["hold_over_bare_ceiling_with_sea"] = res["hold_kernel_and_sea_rtf"] / res["bare_rtf"]
     res["hold_python_kernel_rtf"] = hold_rtf(cfg, s, "python")
     print(f"[1] hold, {DUR:.0f} s boat: {res['hold_rtf']:6.1f}x real time | bare MuJoCo, the same motion replayed by "
           f"mujoco.rollout: {res['bare_rtf']:6.1f}x (final state identical: {res['bare_replay_identical']}) | "
@@ -182,6 +203,9 @@ def main() -> None:
     print(f"    compiled kernel alone (mj_step + the accelerometer's two evaluations + steppers + truth): "
           f"{res['hold_kernel_only_rtf']:.1f}x = {res['hold_over_bare_ceiling']:.2f} of bare (the ceiling with no "
           f"Python at all) | Python per 50 ms tick: {res['hold_python_us_per_tick']:.0f} us")
+    print(f"    the kernel and the sea (the wave components sampled at the 200 Hz nodes, {res['sea_ms_per_sim_s']:.2f} ms "
+          f"per simulated s; the bare replay is handed its controls): {res['hold_kernel_and_sea_rtf']:.1f}x = "
+          f"{res['hold_over_bare_ceiling_with_sea']:.2f} of bare, the ceiling with nothing else")
     print(f"    bare mj_step of the model at rest (solver idle): {res['bare_static_rtf']:.1f}x | reference (Python) "
           f"kernel: {res['hold_python_kernel_rtf']:.1f}x | kernel first call {res['first_call_s']:.2f} s")
 
@@ -189,6 +213,12 @@ def main() -> None:
         res[key] = max(run("boat", ctrl, duration_s=DUR, baseline=False).metrics["realtime_factor"]
                        for _ in range(2))                # best of two
         print(f"[2] {ctrl}, {DUR:.0f} s boat, one core: {res[key]:6.1f}x real time  (target >= {target}x)")
+    _, k_s, sea_s = closed_loop_split("thesis-complementary")
+    res["complementary_kernel_ms_per_sim_s"], res["complementary_sea_ms_per_sim_s"] = 1e3 * k_s / DUR, 1e3 * sea_s / DUR
+    res["complementary_ceiling_rtf"] = rtf(DUR, k_s + sea_s)
+    print(f"    thesis-complementary's kernel {res['complementary_kernel_ms_per_sim_s']:.2f} + sea "
+          f"{res['complementary_sea_ms_per_sim_s']:.2f} ms per simulated s: {res['complementary_ceiling_rtf']:.0f}x with "
+          "no Python per tick at all (no MPU-6050 model, estimator, PID, ramp plans or recorder)")
 
     jobs = os.cpu_count() or 1
     t0 = time.perf_counter()

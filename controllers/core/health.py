@@ -131,7 +131,13 @@ class ImuGuard:
         out = rows[keep].copy()
         lim = s.gyro_full_scale_rad_s * SATURATION_FRACTION
         last = self._last_good
-        for k in range(out.shape[0]):           # saturated axes and shocked accelerations hold the last good
+        # The common chunk, decided on whole arrays: no axis saturated and every |a| inside the shock band with a
+        # margin (1e-9 relative, far beyond the last bit by which this norm and the row's may differ), so the loop
+        # below would change nothing.
+        a_all = out[:, 4:7]
+        quiet = not (np.abs(out[:, 1:4]) >= lim).any() and bool(
+            (np.abs(np.sqrt((a_all * a_all).sum(axis=1)) - s.gravity_m_s2) < s.accel_shock_m_s2 * (1.0 - 1e-9)).all())
+        for k in range(0 if quiet else out.shape[0]):   # saturated axes and shocked accelerations hold the last good
             g, a = out[k, 1:4], out[k, 4:7]
             sat = np.abs(g) >= lim
             if sat.any():

@@ -32,6 +32,8 @@ from controllers.core.validation import positive
 
 def _real(name: str, value: object) -> float:
     """Return ``value`` as a float, or raise ValueError naming the argument (NaN/inf/non-numbers)."""
+    if type(value) is float and math.isfinite(value):     # the common case, without the conversions
+        return value
     try:
         x = float(value)  # type: ignore[arg-type]
     except (TypeError, ValueError):
@@ -96,7 +98,8 @@ class RampProfile:
     "decelerate", "u-turn direct" or "u-turn split".
     """
 
-    __slots__ = ("v0", "a0", "v_target", "phases", "mode", "duration_s", "_starts", "_start_list", "_seg", "_coef")
+    __slots__ = ("v0", "a0", "v_target", "phases", "mode", "duration_s", "_start_list", "_seg", "_starts_arr",
+                 "_coef_arr")
 
     def __init__(self, v0: float, a0: float, v_target: float, phases: tuple[RampPhase, ...], mode: str,
                  x_end: float | None = None) -> None:
@@ -120,8 +123,26 @@ class RampProfile:
         # The scalar and the vectorized evaluators use them in the same order, so they agree bit for bit.
         self._seg = [(x0, v0_, 0.5 * a0_, j / 6.0, a0_, 0.5 * j, j) for x0, v0_, a0_, j in seg]
         self._start_list = starts
-        self._starts = np.array(starts)
-        self._coef = np.array(self._seg)
+        self._starts_arr = self._coef_arr = None    # the arrays for the vectorized evaluators, made when first used
+
+    @property
+    def _starts(self) -> np.ndarray:
+        if self._starts_arr is None:
+            self._starts_arr = np.array(self._start_list)
+        return self._starts_arr
+
+    @property
+    def _coef(self) -> np.ndarray:
+        if self._coef_arr is None:
+            self._coef_arr = np.array(self._seg)
+        return self._coef_arr
+
+    def _finite(self) -> bool:
+        """Every segment's start state and jerk finite (then so is every Horner coefficient: halves and sixths of
+        finite numbers), and the duration."""
+        return math.isfinite(self.duration_s) and all(
+            math.isfinite(x0) and math.isfinite(v) and math.isfinite(a) and math.isfinite(j)
+            for x0, v, _, _, a, _, j in self._seg)
 
     def __repr__(self) -> str:
         return (f"RampProfile(v0={self.v0!r}, a0={self.a0!r}, v_target={self.v_target!r}, mode={self.mode!r}, "
@@ -231,7 +252,7 @@ def plan_velocity_ramp(v0: float, a0: float, v_target: float, limits: RampLimits
         else:
             phases.append(RampPhase(dur, j))
     prof = RampProfile(v0, a0, vt, tuple(phases), mode)
-    if not (math.isfinite(prof.duration_s) and np.isfinite(prof._coef).all()):  # float overflow, never NaN out
+    if not prof._finite():                       # float overflow, never NaN out
         raise ValueError(f"v0 = {v0!r}, a0 = {a0!r} are not allowed with {limits!r}; expected magnitudes whose "
                          "ramp stays finite in float64")
     return prof
@@ -354,7 +375,7 @@ def plan_position_ramp(x0: float, v0: float, a0: float, x_target: float, limits:
             mode = "position"
             _plan_forward(v0, a0, dist, s, limits, raw)
     prof = RampProfile(v0, a0, 0.0, _merge(raw), mode, x_end=dist)
-    if not (math.isfinite(prof.duration_s) and np.isfinite(prof._coef).all()):
+    if not prof._finite():
         raise ValueError(f"x0 = {x0!r}, v0 = {v0!r}, a0 = {a0!r}, x_target = {x_target!r} are not allowed with "
                          f"{limits!r}; expected magnitudes whose ramp stays finite in float64")
     return prof

@@ -41,20 +41,24 @@ class BaseDrive:
         self._m, self._d = physics.model.ptr, physics.data.ptr
         self._bias = physics.data.ptr.qfrc_bias            # a view into mjData, taken once
 
-    def feedforward(self, qd_ref: np.ndarray, qdd_ref: np.ndarray, compiled: bool = False) -> np.ndarray:
+    def feedforward(self, qd_ref: np.ndarray, qdd_ref: np.ndarray) -> np.ndarray:
         """(N, 6) generalized forces for the base dofs, with M and the bias force taken at the current state.
 
         The product M_bb qdd_ref is summed in a fixed order, term l = 0 .. 5 one after the other (elementwise numpy,
         no BLAS: BLAS fuses and orders its multiply-adds by CPU kernel), so the compiled loop that does the same for
         a block of ticks (twin/loop/kernel.py ``base_feedforward``) gives the same bits (docs/speed.md)."""
-        mujoco.mj_fullM(self._m, self._d, self._M)
-        if compiled:                         # the same operations, compiled (the six dofs are consecutive: Twin)
-            from twin.loop.kernel import base_feedforward
-            out = np.empty(qd_ref.shape)
-            base_feedforward(self._M, int(self.dofs[0]), self._bias, qd_ref, qdd_ref, self.kv, out, 0, qd_ref.shape[0])
-            return out
-        M_bb = self._M[self._ix]
+        M_bb = self.mass_matrix()[self._ix]
         acc = qdd_ref[:, 0:1] * M_bb[:, 0]
         for col in range(1, 6):
             acc = acc + qdd_ref[:, col:col + 1] * M_bb[:, col]
         return (acc + self._bias[self.dofs]) + qd_ref * self.kv
+
+    @property
+    def qfrc_bias(self) -> np.ndarray:
+        """mjData's bias force (all dofs; a view, current after the last step's forward pass)."""
+        return self._bias
+
+    def mass_matrix(self) -> np.ndarray:
+        """The whole (nv, nv) joint-space mass matrix at the current state (mj_fullM into a buffer kept here)."""
+        mujoco.mj_fullM(self._m, self._d, self._M)
+        return self._M

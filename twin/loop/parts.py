@@ -87,7 +87,14 @@ class BaseServoPart:
             j = 0
         q, qd, qdd = self._blk
         self.q_ref, qd_ref, qdd_ref = q[j], qd[j], qdd[j]
-        self.ff = self.drive.feedforward(qd_ref, qdd_ref, self.compiled)
+        if self.compiled:                    # BaseDrive.feedforward's operations, compiled (the same bits)
+            from twin.loop.kernel import base_feedforward
+            dr = self.drive
+            self.ff = np.empty(qd_ref.shape)
+            base_feedforward(dr.mass_matrix(), int(dr.dofs[0]), dr.qfrc_bias, qd_ref, qdd_ref, dr.kv, self.ff, 0,
+                             qd_ref.shape[0])
+        else:
+            self.ff = self.drive.feedforward(qd_ref, qdd_ref)
 
     def publish(self, T, i: int) -> None:
         T["base_ref_q"][i] = self.q_ref[0]

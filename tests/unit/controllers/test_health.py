@@ -60,6 +60,23 @@ def test_saturated_axes_and_shocked_accelerations_hold_the_last_good():
     np.testing.assert_array_equal(out.accel_m_s2[3:5], np.tile(ac[2], (2, 1)))
 
 
+@pytest.mark.parametrize("excess", [0.999, 1.001, 3.0])
+def test_a_shock_alone_is_held_and_a_sample_inside_the_band_passes(excess):
+    """|f| = g + excess * accel_shock_m_s2 along X_s, no gyro event in the chunk (the whole-chunk shortcut decides)."""
+    g = health.ImuGuard()
+    g.filter(_chunk(0, 25))
+    c = _chunk(25, 10)
+    ac = c.accel_m_s2.copy()
+    s = health.HealthSettings()
+    ac[4] = (s.gravity_m_s2 + excess * s.accel_shock_m_s2, 0.0, 0.0)
+    out = g.filter(ImuChunk(c.t_s, c.gyro_rad_s, ac))
+    shocked = excess > 1.0
+    assert g.flags["health_accel_shock"] is shocked and not g.flags["health_gyro_saturated"]
+    np.testing.assert_array_equal(out.accel_m_s2[4], ac[3] if shocked else ac[4])
+    np.testing.assert_array_equal(np.delete(out.accel_m_s2, 4, axis=0), np.delete(ac, 4, axis=0))
+    np.testing.assert_array_equal(out.gyro_rad_s, c.gyro_rad_s)
+
+
 def test_encoder_gate_spike_missing_and_persistence():
     s = health.HealthSettings()
     e = health.EncoderGuard(s)

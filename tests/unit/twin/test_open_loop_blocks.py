@@ -112,7 +112,8 @@ def test_the_feed_forward_product_is_the_same_compiled_and_close_to_blas():
     qd, qdd = rng.normal(size=(50, 6)), rng.normal(size=(50, 6)) * 3.0
     bd = tw.base
     a = bd.feedforward(qd, qdd)
-    b = bd.feedforward(qd, qdd, compiled=True)
+    b = np.empty_like(a)
+    K.base_feedforward(bd.mass_matrix(), int(bd.dofs[0]), tw.d.qfrc_bias, qd, qdd, bd.kv, b, 0, len(qd))
     assert np.array_equal(a, b)
     M = tw.mass_matrix()[np.ix_(bd.dofs, bd.dofs)]
     blas = qdd @ M.T + tw.d.qfrc_bias[bd.dofs] + qd * bd.kv
