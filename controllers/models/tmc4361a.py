@@ -140,9 +140,13 @@ class RampProfile:
     def _finite(self) -> bool:
         """Every segment's start state and jerk finite (then so is every Horner coefficient: halves and sixths of
         finite numbers), and the duration."""
-        return math.isfinite(self.duration_s) and all(
-            math.isfinite(x0) and math.isfinite(v) and math.isfinite(a) and math.isfinite(j)
-            for x0, v, _, _, a, _, j in self._seg)
+        isf = math.isfinite
+        if not isf(self.duration_s):
+            return False
+        for x0, v, _, _, a, _, j in self._seg:
+            if not (isf(x0) and isf(v) and isf(a) and isf(j)):
+                return False
+        return True
 
     def __repr__(self) -> str:
         return (f"RampProfile(v0={self.v0!r}, a0={self.a0!r}, v_target={self.v_target!r}, mode={self.mode!r}, "
