@@ -19,6 +19,8 @@ from controllers.core.interface import Command, HoldController
 from scenarios.loader import load
 from twin.loop.twin import SimulationUnstableError, Twin
 
+from test_kernel_equivalence import _same   # noqa: E402  (this folder's sibling: the table comparison)
+
 LOSING = {"model.drive.tilt.stepper.holding_torque_nm": 0.005, "model.drive.tilt.stepper.electrical": True}
 
 
@@ -43,14 +45,6 @@ def _run(controller, overrides, seed=2):
     tw = Twin(tr.twin_config(s, overrides), s.make_base(), seed=seed)
     recs = [tw.run(controller, 1.55), tw.run(controller, 0.8)]   # 31 ticks (a block and 11), then 16 more
     return tw, recs
-
-
-def _same(a: dict, b: dict, what: str) -> None:
-    assert a.keys() == b.keys(), what
-    for k in a:
-        x, y = np.asarray(a[k]), np.asarray(b[k])
-        assert x.shape == y.shape, f"{what}[{k}]"
-        assert np.array_equal(x, y, equal_nan=True), f"{what}[{k}] differs by {np.nanmax(np.abs(x - y))}"
 
 
 @pytest.mark.parametrize("overrides", [LOSING, {"model.drive.pan.stepper.ideal": True},
