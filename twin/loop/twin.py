@@ -467,7 +467,8 @@ class Twin:
         (dpan, dtilt), drv_s = (dp.drive for dp in self.drive_parts), ka["drv_s"]
         npt, qa = n // self.n_truth, self.qadr
         u = (cmd.pan_rate_rad_s, cmd.tilt_rate_rad_s)
-        imu.read()                     # what the first tick reads: the samples of the tick before this run, if any
+        if n_ticks and self._inputs is None:   # what the first tick reads (the samples of the tick before this run,
+            imu.read()                         # if any), unless observe() already read them for it
         prev, i = 0, 0
         while i < n_ticks:
             nb = min(B, n_ticks - i)

@@ -113,3 +113,15 @@ def test_the_feed_forward_product_is_the_same_compiled_and_close_to_blas():
     blas = qdd @ M.T + tw.d.qfrc_bias[bd.dofs] + qd * bd.kv
     assert np.allclose(a, blas, rtol=1e-13, atol=1e-12 * np.abs(blas).max())
     assert not np.allclose(a, blas - 1e-9 * np.abs(blas).max(), rtol=0, atol=1e-10 * np.abs(blas).max())
+
+
+def test_an_observe_before_the_run_is_not_read_twice():
+    """The caller looked at the tick's inputs before handing the loop to run(): the same run as tick by tick."""
+    outs = []
+    for c in (HoldController(), TickByTickHold()):
+        s = load("boat")
+        tw = Twin(tr.twin_config(s, {}), s.make_base(), seed=5)
+        tw.run(c, 0.3)
+        tw.observe()
+        outs.append(tw.run(c, 0.6).imu)
+    _same(outs[0], outs[1], "imu")
