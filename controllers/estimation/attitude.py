@@ -39,7 +39,7 @@ from controllers.estimation.fusion import (ACCEL_NOISE_DENSITY_M_S2_SQRT_HZ,  # 
                                 GYRO_NOISE_DENSITY_RAD_S_SQRT_HZ, STANDARD_GRAVITY_M_S2, ComplementaryFilter,
                                 ComplementarySettings, KalmanSettings, RollPitchKalman, _check_positive)
 from controllers.core.interface import ImuChunk
-from controllers.core.rotations import clamp_cos_pitch
+from controllers.core.rotations import COS_PITCH_MIN, clamp_cos_pitch
 from controllers.core.validation import bad
 
 #: The 16-bit ADC's largest code is 32767 of 32768 LSB: a reading at >= this fraction of full scale is clipped.
@@ -212,6 +212,7 @@ class AttitudeEstimator:
         self._g_lim = s.gyro_full_scale_rad_s * SATURATION_FRACTION
         self._a_lim = s.accel_full_scale_m_s2 * SATURATION_FRACTION
         self._rejection = AccelRejection(s.accel_rejection) if s.accel_rejection.enabled else None
+        self._cf_state = np.empty(7)
         self.reset()
 
     def reset(self) -> None:
@@ -256,17 +257,37 @@ class AttitudeEstimator:
         ok = (np.abs(g) < self._g_lim).all(axis=1) & (np.abs(a) < self._a_lim).all(axis=1) & np.isfinite(t)
         accepted = 0
         step = self._step
-        for ok_k, t_k, g_k, a_k in zip(ok.tolist(), t.tolist(), g.tolist(), a.tolist()):
-            if ok_k and t_k > self.t_last_s:
-                step(t_k, g_k[0], g_k[1], g_k[2], a_k[0], a_k[1], a_k[2])
-                accepted += 1
-            else:  # NaN/inf, clipped, repeated or backwards in time
-                self.rejected_samples += 1
+        if self._fast_complementary():   # the same per-sample arithmetic, compiled (_complementary_loop)
+            st = self._cf_state
+            st[:] = (self.roll_rad, self.pitch_rad, self.yaw_rad, self.t_last_s, self.yaw_rate_rad_s,
+                     self.accel_roll_rad, self.accel_pitch_rad)
+            bx, by, bz = self.gyro_bias_rad_s
+            accepted = _COMPLEMENTARY_LOOP(ok, t, g, a, st, self._cf_roll.tau_s, self.settings.max_sample_gap_s,
+                                           bx, by, bz)
+            (self.roll_rad, self.pitch_rad, self.yaw_rad, self.t_last_s, self.yaw_rate_rad_s, self.accel_roll_rad,
+             self.accel_pitch_rad) = st.tolist()
+            self._cf_roll.angle_rad, self._cf_pitch.angle_rad = self.roll_rad, self.pitch_rad
+            self.rejected_samples += n - accepted
+        else:
+            for ok_k, t_k, g_k, a_k in zip(ok.tolist(), t.tolist(), g.tolist(), a.tolist()):
+                if ok_k and t_k > self.t_last_s:
+                    step(t_k, g_k[0], g_k[1], g_k[2], a_k[0], a_k[1], a_k[2])
+                    accepted += 1
+                else:  # NaN/inf, clipped, repeated or backwards in time
+                    self.rejected_samples += 1
         self.accepted_samples += accepted
         if accepted and not (math.isfinite(self.roll_rad) and math.isfinite(self.pitch_rad)
                              and math.isfinite(self.yaw_rad)):
             self._recover()
         return accepted
+
+    def _fast_complementary(self) -> bool:
+        """Whether the chunk can run compiled: the complementary filter after its start (initialized, not
+        calibrating, no acceleration rejection), its two filters on the estimate (they always are; checked), numba
+        installed and PTZ_TWIN_KERNEL not "python"."""
+        return (_COMPLEMENTARY_LOOP is not None and self._kalman is None and self._rejection is None
+                and self._initialized and not self.calibrating and self._cf_roll.angle_rad == self.roll_rad
+                and self._cf_pitch.angle_rad == self.pitch_rad and self._cf_roll.tau_s == self._cf_pitch.tau_s)
 
     def _step(self, t: float, gx: float, gy: float, gz: float, ax: float, ay: float, az: float) -> None:
         s = self.settings
@@ -404,3 +425,60 @@ class AttitudeEstimator:
             d["accel_recovery_trigger_s"], d["accel_recovering"] = rej.trigger_s, float(rej.recovering)
             d["accel_inclination_error_rad"] = rej.error_rad
         return d
+
+
+def _complementary_loop(ok, t, g, a, state, tau_s, max_gap_s, bx, by, bz):
+    """AttitudeEstimator._step for a chunk, the complementary kind after its start (not calibrating, no rejection):
+    operation for operation the same arithmetic (eqs 4.10-4.11, 4.7, 4.15, 4.29), so compiled it gives the same
+    bits (tests/unit/controllers/test_complementary_compiled.py). ``state`` = (roll, pitch, yaw, t_last, yaw rate,
+    accel roll, accel pitch), updated in place; returns the number of samples taken (the rest: not ok, or not later
+    than the previous one)."""
+    roll, pitch, yaw, t_last = state[0], state[1], state[2], state[3]
+    yaw_rate, roll_acc, pitch_acc = state[4], state[5], state[6]
+    taken = 0
+    for k in range(t.shape[0]):
+        t_k = t[k]
+        if not (ok[k] and t_k > t_last):
+            continue
+        gx, gy, gz, ax, ay, az = g[k, 0], g[k, 1], g[k, 2], a[k, 0], a[k, 1], a[k, 2]
+        roll_acc, pitch_acc = math.atan2(-ay, ax), math.atan2(az, math.sqrt(ax * ax + ay * ay))
+        dt = t_k - t_last
+        if max_gap_s < dt:                     # min(dt, max_gap) as Python's min picks it
+            dt = max_gap_s
+        t_last = t_k
+        p, q, r = gz - bz, gy - by, -(gx - bx)
+        sf, cf = math.sin(roll), math.cos(roll)
+        ct = math.cos(pitch)                   # clamp_cos_pitch
+        if ct >= 0.0:
+            ct = ct if ct > COS_PITCH_MIN else COS_PITCH_MIN
+        else:
+            ct = ct if ct < -COS_PITCH_MIN else -COS_PITCH_MIN
+        qr = q * sf + r * cf
+        roll_rate = p + qr * math.sin(pitch) / ct
+        pitch_rate = q * cf - r * sf
+        yaw_rate = qr / ct
+        al = tau_s / (dt + tau_s)              # ComplementaryFilter.step, roll then pitch
+        roll = al * (roll + roll_rate * dt) + (1.0 - al) * roll_acc
+        al = tau_s / (dt + tau_s)
+        pitch = al * (pitch + pitch_rate * dt) + (1.0 - al) * pitch_acc
+        yaw += yaw_rate * dt
+        taken += 1
+    state[0], state[1], state[2], state[3] = roll, pitch, yaw, t_last
+    state[4], state[5], state[6] = yaw_rate, roll_acc, pitch_acc
+    return taken
+
+
+def _compiled_complementary():
+    """numba's compilation of :func:`_complementary_loop` when numba is installed (a camera build without it runs
+    the per-sample Python), else None; PTZ_TWIN_KERNEL=python selects the Python path too."""
+    import os
+    if os.environ.get("PTZ_TWIN_KERNEL", "numba") == "python":
+        return None
+    try:
+        from numba import njit
+    except ImportError:                           # pragma: no cover - numba is a dependency of the project
+        return None
+    return njit(cache=True)(_complementary_loop)
+
+
+_COMPLEMENTARY_LOOP = _compiled_complementary()
