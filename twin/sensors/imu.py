@@ -197,9 +197,12 @@ class Mpu6050:
             self._gyro = _Path(p, p.gyro_rate_hz, (gyro,), np.random.default_rng(ss_a))
             self._accel = _Path(p, ACCEL_RATE_HZ, (accel,), np.random.default_rng(ss_b))
             self._accel_last: tuple | None = None  # (v, bias, temp) of the latest accel sample, rows of 1
+        self._compiled_check = None
         if compiled:                                        # twin/sensors/imu_compiled.py: the same numbers
             for path in ((self._both,) if self._kg == self._ka else (self._gyro, self._accel)):
                 path.use_compiled()
+            from twin.sensors.imu_compiled import inputs_ok
+            self._compiled_check = inputs_ok
         self._div = 1 + p.smplrt_div
         self._g_sens = p.gyro_g_sensitivity_rad_s_per_m_s2
         self._dt_s = 1.0 / p.input_rate_hz
@@ -212,6 +215,11 @@ class Mpu6050:
 
     def _check(self, t: np.ndarray, g: np.ndarray, a: np.ndarray) -> None:
         n = t.shape[0] if t.ndim == 1 else -1
+        tol = 1e-3 * self._dt_s
+        if (self._compiled_check is not None and n >= 0 and g.shape == (n, 3) and a.shape == (n, 3)
+                and self._compiled_check(t, g, a, _INPUT_LIMIT, self._dt_s, tol,
+                                         0.0 if self._t_next is None else self._t_next, self._t_next is not None)):
+            return                           # the value tests below, compiled; when one fails, they name it
         for name, arr in (("t_s", t), ("gyro_true_rad_s", g), ("accel_true_m_s2", a)):
             want = (n,) if name == "t_s" else (n, 3)
             if arr.shape != want or n < 0:
@@ -220,7 +228,6 @@ class Mpu6050:
             if n and not np.abs(arr).max() <= _INPUT_LIMIT:  # also False for NaN
                 raise ValueError(f"Mpu6050.process: {name} contains NaN, inf or |x| > {_INPUT_LIMIT:g} "
                                  "(an unstable simulation?)")
-        tol = 1e-3 * self._dt_s
         if n > 1 and np.abs((t[1:] - t[:-1]) - self._dt_s).max() > tol:
             raise ValueError(f"Mpu6050.process: t_s spacing must be 1/input_rate_hz = {self._dt_s} s")
         if n and self._t_next is not None and abs(t[0] - self._t_next) > tol:

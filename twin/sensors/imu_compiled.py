@@ -83,3 +83,22 @@ def path_run(xm, scale, bias0, z, k, sigma_rw, sigma_w, walk, white, rw, clip, i
                     ZI[f, n, c] = ZI[f, n + 1, c] + x * B[f, n + 1] - y * A[f, n + 1]
                 ZI[f, L - 2, c] = x * B[f, L - 1] - y * A[f, L - 1]
                 u[i, col] = y
+
+
+@njit(cache=True)
+def inputs_ok(t, g, a, limit, dt, tol, t_next, has_next):
+    """Mpu6050._check's value tests (shapes checked before): every |x| <= limit (NaN fails), the spacing within
+    tol of dt, t[0] continuing the stream. False: the Python check runs and names what failed."""
+    n = t.shape[0]
+    for k in range(n):
+        if not abs(t[k]) <= limit:
+            return False
+        for c in range(3):
+            if not abs(g[k, c]) <= limit or not abs(a[k, c]) <= limit:
+                return False
+    for k in range(n - 1):
+        if abs((t[k + 1] - t[k]) - dt) > tol:
+            return False
+    if n and has_next and abs(t[0] - t_next) > tol:
+        return False
+    return True

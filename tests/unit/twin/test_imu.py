@@ -435,9 +435,10 @@ def test_unit_and_seed_validation():
         Mpu6050(seed=-1)
 
 
-def test_process_rejects_bad_input_without_advancing_state():
+@pytest.mark.parametrize("compiled", [False, True])      # True: the value tests compiled (imu_compiled.inputs_ok)
+def test_process_rejects_bad_input_without_advancing_state(compiled):
     p = Mpu6050Params()
-    s, ref = Mpu6050(p, seed=1), Mpu6050(p, seed=1)
+    s, ref = Mpu6050(p, seed=1, compiled=compiled), Mpu6050(p, seed=1, compiled=compiled)
     t, g, a = _still(100)
     s.process(t[:50], g[:50], a[:50])
     ref.process(t[:50], g[:50], a[:50])
@@ -447,6 +448,14 @@ def test_process_rejects_bad_input_without_advancing_state():
         s.process(t[50:], bad, a[50:])
     with pytest.raises(ValueError, match="t_s contains NaN"):
         s.process(np.full(50, math.nan), g[50:], a[50:])
+    huge = a[50:].copy()
+    huge[49, 2] = -1e300                         # the last sample, last axis
+    with pytest.raises(ValueError, match="accel_true_m_s2 contains NaN, inf or"):
+        s.process(t[50:], g[50:], huge)
+    late = t[50:].copy()
+    late[-1] += 0.5 / p.input_rate_hz            # one spacing off, at the end
+    with pytest.raises(ValueError, match="spacing"):
+        s.process(late, g[50:], a[50:])
     with pytest.raises(ValueError, match="accel_true_m_s2 has shape"):
         s.process(t[50:], g[50:], a[50:, :2])
     with pytest.raises(ValueError, match="spacing"):
