@@ -93,16 +93,17 @@ def hold_split(cfg, s) -> tuple[float, float, float]:
     return best
 
 
-def closed_loop_split(controller: str) -> tuple[float, float, float]:
-    """(whole run, compiled kernel, sea) wall seconds of a closed-loop run on the boat, best of two: the kernel and
-    the sea alone bound its real-time factor whatever the loop's Python costs."""
+def closed_loop_split(controller: str) -> tuple[float, float, float, float]:
+    """(whole run, compiled kernel, sea, MPU-6050 model) wall seconds of a closed-loop run on the boat, best of two:
+    the kernel, the sea and the sensor model alone bound its real-time factor whatever the rest of the loop costs."""
     import twin.loop.kernel as K
     import twin.loop.parts as P
     best = None
     for _ in range(2):
-        with timed([(K, "substeps", "kernel"), (P.BaseServoPart, "_block", "sea")], defaultdict(float)) as acc:
+        with timed([(K, "substeps", "kernel"), (P.BaseServoPart, "_block", "sea"), (P.ImuPart, "read", "imu")],
+                   defaultdict(float)) as acc:
             r = run("boat", controller, duration_s=DUR, baseline=False)
-            one = (DUR / r.metrics["realtime_factor"], acc["kernel"], acc["sea"])
+            one = (DUR / r.metrics["realtime_factor"], acc["kernel"], acc["sea"], acc["imu"])
         best = one if best is None or one[0] < best[0] else best
     return best
 
@@ -213,12 +214,15 @@ def main() -> None:
         res[key] = max(run("boat", ctrl, duration_s=DUR, baseline=False).metrics["realtime_factor"]
                        for _ in range(2))                # best of two
         print(f"[2] {ctrl}, {DUR:.0f} s boat, one core: {res[key]:6.1f}x real time  (target >= {target}x)")
-    _, k_s, sea_s = closed_loop_split("thesis-complementary")
+    _, k_s, sea_s, imu_s = closed_loop_split("thesis-complementary")
     res["complementary_kernel_ms_per_sim_s"], res["complementary_sea_ms_per_sim_s"] = 1e3 * k_s / DUR, 1e3 * sea_s / DUR
+    res["complementary_imu_ms_per_sim_s"] = 1e3 * imu_s / DUR
     res["complementary_ceiling_rtf"] = rtf(DUR, k_s + sea_s)
+    res["complementary_ceiling_with_imu_rtf"] = rtf(DUR, k_s + sea_s + imu_s)
     print(f"    thesis-complementary's kernel {res['complementary_kernel_ms_per_sim_s']:.2f} + sea "
           f"{res['complementary_sea_ms_per_sim_s']:.2f} ms per simulated s: {res['complementary_ceiling_rtf']:.0f}x with "
-          "no Python per tick at all (no MPU-6050 model, estimator, PID, ramp plans or recorder)")
+          "no Python per tick at all; with the MPU-6050 model the controller reads "
+          f"({res['complementary_imu_ms_per_sim_s']:.2f} ms): {res['complementary_ceiling_with_imu_rtf']:.0f}x (target 120x)")
 
     jobs = os.cpu_count() or 1
     t0 = time.perf_counter()
@@ -236,12 +240,15 @@ def main() -> None:
         print(f"      {k:36s} {v:7.2f}")
     floor = b[NESTED] + b["physics kernel (compiled)"]
     res["thesis_ceiling_rtf"] = 1e3 / floor
+    res["thesis_ceiling_with_sea_rtf"] = 1e3 / (floor + res["sea_ms_per_sim_s"])
     print(f"    filterpy + the compiled kernel alone: {floor:.2f} ms per simulated second -> the thesis stack cannot "
-          f"exceed {res['thesis_ceiling_rtf']:.0f}x while filterpy runs per sample (target 60x)")
+          f"exceed {res['thesis_ceiling_rtf']:.0f}x while filterpy runs per sample, {res['thesis_ceiling_with_sea_rtf']:.0f}x "
+          "with the sea (target 60x)")
     jobs = os.cpu_count() or 1
     res["sweep_1000_floor_s"] = 1000 * 60.0 * (floor / 1e3 + 1.0 / res["hold_kernel_only_rtf"]) / jobs
+    res["sweep_1000_floor_with_sea_s"] = res["sweep_1000_floor_s"] + 1000 * 60.0 * 2 * res["sea_ms_per_sim_s"] / 1e3 / jobs
     print(f"    1000 seeds x 60 s on {jobs} cores with nothing but filterpy and the kernels (thesis run + hold baseline): "
-          f"{res['sweep_1000_floor_s']:.0f} s (target < 600 s)")
+          f"{res['sweep_1000_floor_s']:.0f} s, {res['sweep_1000_floor_with_sea_s']:.0f} s with both runs' sea (target < 600 s)")
     Path("runs").mkdir(exist_ok=True)
     Path("runs/bench.json").write_text(json.dumps(res, indent=2) + "\n")
     print("-> runs/bench.json")
