@@ -368,6 +368,53 @@ def compute_metrics(ticks: Mapping[str, Any], fine: Mapping[str, Any], meta: Map
     return _clean(out)
 
 
+def run_metric_names(*, experiment: Mapping | None = None, baseline: bool = False, eis: bool = False,
+                     settings: bool = True) -> tuple[str, ...]:
+    """The dotted keys of the numeric leaves of ``twin.run.run(...).metrics``, whether or not a statistic has a
+    value (a sweep's row, twin/sweep/runner.py, has one column per key). Kept by hand beside the code that builds
+    them: :func:`compute_metrics` (``experiment``: the run's experiment meta, whose axis gets its sine or step
+    figures) and twin/run.py (the run's wall time and base seed, the loop's placement, the desired axis' reach on a
+    base, the attenuations; the held camera's figures when the run has a hold ``baseline``; the EIS's with
+    ``eis``, twin/evaluation/eis_metrics.py). Booleans, strings, lists, ``warnings``, ``provenance`` and
+    ``calibration`` are not numbers and not listed. ``settings=False`` leaves out what describes the run rather
+    than measures it (transient_s, the video's fps and width, base_seed, wall_s, realtime_factor, placement.*,
+    the EIS's settings eis.*). tests/integration/test_sweep_results.py checks it against real runs."""
+    stats = {"rms": None, "p95": None, "max": None}
+    jitter = ("rms", "p95", "mean_offset_deg.horizontal", "mean_offset_deg.vertical")
+    names: list[str] = []
+    if settings:
+        names += ["transient_s", "image_motion_px.fps", "image_motion_px.width_px", "base_seed", "wall_s",
+                  "realtime_factor"]
+        names += [f"placement.{k}" for k in ("mcpu_period_s", "mcu_period_s", "i2c_latency_s", "encoder_period_s",
+                                             "physics_dt_s", "truth_period_s")]
+    names += [f"los_error_deg.{k}" for k in stats] + ["roll_error_deg.rms", "roll_error_deg.max"]
+    names += [f"los_jitter_deg.{k}" for k in jitter]
+    names += [f"image_motion_px.{z}.{k}" for z in ("wide", "tele") for k in ("rms", "p95")]
+    exp_axis = (experiment or {}).get("axis")
+    for axis in ("pan", "tilt"):
+        names += [f"{axis}.tracking_error_deg.rms", f"{axis}.tracking_error_deg.max", f"{axis}.lost_steps"]
+        if experiment and exp_axis == axis and experiment.get("kind") == "sine":
+            names += [f"{axis}.amplitude_ratio", f"{axis}.phase_lag_deg"]
+        elif experiment and exp_axis == axis and experiment.get("kind") == "step":
+            names += [f"{axis}.overshoot_pct", f"{axis}.rise_time_s", f"{axis}.settling_time_s"]
+    names += [f"estimation_error_deg.{k}" for k in ("roll", "pitch", "yaw")]
+    if not experiment:
+        names += [f"desired_out_of_reach.{k}" for k in ("samples", "duration_s", "first_s", "max_beyond_deg")]
+    names += ["attenuation_db", "attenuation_jitter_db"]
+    if baseline:
+        names += [f"los_error_hold_deg.{k}" for k in stats] + [f"los_jitter_hold_deg.{k}" for k in jitter]
+    if eis:
+        if settings:
+            names += [f"eis.{k}" for k in ("fps", "margin_fraction", "exposure_s", "centering_tau_s")]
+        names += [f"image_motion_eis_px.{z}.{k}" for z in ("wide", "tele")
+                  for k in ("rms", "p95", "mechanical_rms", "mechanical_p95")]
+        names += ["horizon_roll_eis_deg.rms", "horizon_roll_eis_deg.max"]
+        names += [f"eis_margin_used.{z}.{k}" for z in ("wide", "tele")
+                  for k in ("p95", "saturated_frames", "frames", "ready_frames")]
+        names += ["blur_tele_px.rms", "blur_tele_px.p95"]
+    return tuple(names)
+
+
 def _clean(x: Any) -> Any:
     """Recursively turn numpy scalars into builtins and NaN/inf into None."""
     if isinstance(x, dict):

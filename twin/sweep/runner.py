@@ -47,16 +47,56 @@ def split_overrides(overrides: dict[str, Any]) -> tuple[dict[str, Any], dict[str
 
 @dataclass(frozen=True)
 class BaselineTask:
+    """The hold baseline of one (scenario, seed, duration, twin overrides): the camera held (motors still) from the
+    pan/tilt that point it along the desired axis at t = 0, on the same base motion, as :func:`twin.run.run`
+    simulates it for its ``attenuation_db`` and ``attenuation_jitter_db``.
+
+    Its value (:meth:`compute`; the ``los_error_hold_deg`` of its file ``baselines/<key>.json``, which is what each
+    run that shares it is handed) is None where a run has no baseline (a still base, an experiment), or the held
+    camera's LOS error statistics (``rms``, ``p95``, ``max``; none when the statistics window is empty) with
+    ``jitter`` (its ``los_jitter_deg``: the run's ``los_jitter_hold_deg``) and ``start_pan_tilt_deg``, or
+    ``{"error": why}`` when the held camera's simulation went unstable."""
+
     scenario: str
     seed: int
     duration_s: float
     twin_overrides: tuple[tuple[str, Any], ...]
     scenario_digest: str = ""
+    #: the value's format, part of the key: a folder's baselines of an older format (the LOS error alone, no jitter)
+    #: have other names and are computed again, never handed to a run
+    FORMAT = 2
 
     @property
     def key(self) -> str:
         return digest({"scenario": self.scenario_digest or self.scenario, "seed": self.seed, "duration_s": self.duration_s,
-                       "overrides": [list(kv) for kv in self.twin_overrides]})
+                       "overrides": [list(kv) for kv in self.twin_overrides], "format": self.FORMAT})
+
+    def compute(self) -> dict[str, Any] | None:
+        """The value (class doc): twin/run.py's own hold baseline (``hold_baseline``), which keeps the LOS error
+        only, with the held camera's jitter too."""
+        from dataclasses import replace
+        import twin.run as R
+        from controllers.core.interface import HoldController
+        from twin.evaluation.metrics import DEFAULT_TRANSIENT_S
+        from twin.faults.inject import as_faults, with_base_faults
+        from twin.loop.twin import Twin
+        s = R.resolve_scenario(self.scenario, duration_s=self.duration_s, seed=self.seed,
+                               overrides=dict(self.twin_overrides))
+        if not R._needs_baseline(s, ""):
+            return None
+        cfg = R.scenario_twin_config(s)
+        meta = {"scenario": s.name, "seed": s.seed, "duration_s": s.duration_s, "experiment": None}
+        base = with_base_faults(s.make_base(), as_faults(s.faults, f"{s.name}: [[faults]]"))   # as run()'s own hold
+        transient = s.settle_s + min(DEFAULT_TRANSIENT_S, s.duration_s / 4)
+        desired = R._truth_desired_fn(s, base)
+        pan0, tilt0 = R.pointing_at_desired(Twin(cfg, base, seed=s.seed), desired(0.0))
+        hold = Twin(replace(cfg, initial_pan_rad=pan0, initial_tilt_rad=tilt0), base, seed=s.seed)
+        st = R._streamed(s.duration_s, None, meta, transient)
+        hrec = hold.run(HoldController(cfg.model.loop.controller_dt_s), s.duration_s, desired_fn=desired,
+                        **R._stream_kw(st, cfg))
+        hm = R._metrics_of(hrec, st, meta, transient)
+        return {**(hm["los_error_deg"] or {}), "jitter": hm["los_jitter_deg"],
+                "start_pan_tilt_deg": [pan0 / R.DEG, tilt0 / R.DEG]}
 
 
 @dataclass(frozen=True)
@@ -70,11 +110,15 @@ class RunTask:
     config_id: str = ""
     params: tuple[tuple[str, Any], ...] = ()     # the varied keys of this configuration (results' param.* columns)
     scenario_digest: str = ""                    # of the scenario's content: a moved folder still resumes
+    #: the row's format, part of the run id: a folder's rows of an older format (no hold jitter, no warnings, a
+    #: statistic without a value as one column) have other names and are run again, never mixed with these
+    FORMAT = 2
 
     @property
     def run_id(self) -> str:
         h = digest({"scenario": self.scenario_digest or self.scenario, "controller": self.controller, "seed": self.seed,
-                    "duration_s": self.duration_s, "overrides": [list(kv) for kv in self.overrides]}, 10)
+                    "duration_s": self.duration_s, "overrides": [list(kv) for kv in self.overrides],
+                    "format": self.FORMAT}, 10)
         return f"{self.scenario_name}__{self.controller}__s{self.seed}__{h}"
 
     def baseline_task(self) -> BaselineTask | None:
@@ -141,9 +185,13 @@ def saturated_fraction(result) -> dict[str, float | None]:
     return out
 
 
-def metric_row(metrics: dict[str, Any]) -> dict[str, Any]:
+def metric_row(metrics: dict[str, Any], names: Iterable[str] = ()) -> dict[str, Any]:
     """The numeric leaves of a metrics dict as dotted keys (bools and strings dropped, None kept as a gap); the
-    run's ``provenance``, ``warnings`` and ``calibration`` report are what produced it, not results."""
+    run's ``provenance``, ``warnings`` and ``calibration`` report are what produced it, not results.
+
+    ``names`` (twin/evaluation/metrics.py ``run_metric_names``): the columns the row has whatever the values, so
+    that a statistic without a value is its dotted columns, each None (``los_error_deg.rms``, ...), not one
+    ``los_error_deg`` column; a leaf that is not among them is kept as well."""
     from controllers.core.overrides import flatten
     out = {}
     for k, v in flatten({k: v for k, v in metrics.items()
@@ -152,6 +200,12 @@ def metric_row(metrics: dict[str, Any]) -> dict[str, Any]:
             continue
         if v is None or (isinstance(v, (int, float)) and not isinstance(v, bool)):
             out[k] = None if v is None or not math.isfinite(v) else float(v)
+    names = tuple(names)
+    if names:
+        parents = {n.rsplit(".", i)[0] for n in names for i in range(1, n.count(".") + 1)}
+        out = {k: v for k, v in out.items() if not (v is None and k in parents)}
+        for n in names:
+            out.setdefault(n, None)
     return out
 
 
@@ -162,31 +216,68 @@ def _worker_init() -> None:
     logging.getLogger("absl").setLevel(logging.ERROR)
 
 
-def execute(task: BaselineTask | tuple[RunTask, dict | None]) -> dict[str, Any]:
-    """One task in a worker: a hold baseline -> {"los_error_hold_deg": ...}; a run (with its baseline or None:
-    none needed) -> its row. An unstable simulation is a row with status "unstable", not a failed sweep."""
+def execute(task: BaselineTask | tuple[RunTask, Any]) -> dict[str, Any]:
+    """One task in a worker: a hold baseline -> ``{"key", "los_error_hold_deg": its value, "error"}``
+    (:class:`BaselineTask`); a run with its baseline -> its row. The baseline handed to a run is the value or the
+    whole baseline document (``{"los_error_hold_deg": value, ...}``); None where the run needs none. A run whose
+    scenario needs a baseline but is handed none, or one of an older format without the jitter, simulates its own
+    (as a run alone does), so a row never lacks a figure a run alone has.
+
+    The row: the id columns, ``param.*``, ``warnings`` (the run's, a list of strings) and one column per name of
+    ``run_metric_names`` (None where a statistic has no value) plus ``saturated_fraction.pan`` / ``.tilt``. An
+    unstable simulation is a row with status "unstable" and the reason in ``error``, not a failed sweep."""
+    from collections.abc import Mapping
     import twin.run
+    from twin.evaluation.metrics import attenuation_db, run_metric_names
     from twin.loop.twin import SimulationUnstableError
     if isinstance(task, BaselineTask):
         try:
-            hold = twin.run.hold_baseline(task.scenario, duration_s=task.duration_s, seed=task.seed,
-                                          overrides=dict(task.twin_overrides))
-            return {"key": task.key, "los_error_hold_deg": hold, "error": None}
+            return {"key": task.key, "los_error_hold_deg": task.compute(), "error": None}
         except SimulationUnstableError as e:
-            return {"key": task.key, "los_error_hold_deg": None, "error": str(e).splitlines()[0]}
+            why = str(e).splitlines()[0]
+            return {"key": task.key, "los_error_hold_deg": {"error": why}, "error": why}
     rt, base = task
     row: dict[str, Any] = {"run_id": rt.run_id, "config_id": rt.config_id, "scenario": rt.scenario_name,
                            "controller": rt.controller, "seed": rt.seed, "duration_s": rt.duration_s,
                            "status": "ok", "error": None}
     row.update({f"param.{k}": v for k, v in rt.params})
+    warnings: list[str] = []
+    if isinstance(base, Mapping) and "los_error_hold_deg" in base:      # the whole baseline document
+        base = base["los_error_hold_deg"]
+    hold: dict[str, Any] | None = None           # the shared baseline's figures, set on the run's metrics below
+    if rt.controller == "hold":
+        baseline: Any = False
+    elif isinstance(base, Mapping) and "error" in base:
+        baseline = False
+        warnings.append(f"no attenuation_db / attenuation_jitter_db: the hold baseline's simulation went unstable "
+                        f"({base['error']})")
+    elif isinstance(base, Mapping) and "jitter" in base:
+        los = {k: v for k, v in base.items() if k not in ("jitter", "start_pan_tilt_deg")} or None
+        hold = {"los_error_hold_deg": los, "los_jitter_hold_deg": base["jitter"],
+                "hold_start_pan_tilt_deg": base.get("start_pan_tilt_deg")}
+        baseline = los or {}
+    else:       # none (the scenario needs none, or it is missing) or an older one without the jitter: its own
+        baseline = base is not None or twin.run._needs_baseline(
+            twin.run.resolve_scenario(rt.scenario, duration_s=rt.duration_s, seed=rt.seed,
+                                      overrides=dict(rt.overrides)), rt.controller)
+    row["warnings"] = warnings
     try:
         r = twin.run.run(rt.scenario, rt.controller, duration_s=rt.duration_s, seed=rt.seed,
-                         overrides=dict(rt.overrides), baseline=base if base is not None else False,
+                         overrides=dict(rt.overrides), baseline=baseline,
                          record=False)                 # metrics only: a long run streams no rrd to the spool
     except SimulationUnstableError as e:
         row.update(status="unstable", error=str(e).splitlines()[0])
         return row
-    row.update(metric_row(r.metrics))
+    m = r.metrics
+    if hold is not None and "los_error_hold_deg" in m:      # what run() computes from its own hold (twin/run.py)
+        m.update(hold)
+        jit = hold["los_jitter_hold_deg"]
+        m["attenuation_jitter_db"] = (attenuation_db(jit["rms"], m["los_jitter_deg"]["rms"])
+                                      if jit and m["los_jitter_deg"] else None)
+    warnings += list(m.get("warnings") or [])
+    names = run_metric_names(experiment=r.meta.get("experiment"), baseline="los_error_hold_deg" in m,
+                             eis="eis" in m)
+    row.update(metric_row(m, names))
     for axis, v in saturated_fraction(r).items():
         row[f"saturated_fraction.{axis}"] = v
     return row

@@ -44,10 +44,14 @@ scenarios x seeds, then compares the best against the hand design (the spec with
     "pan.lost_steps" = 0.01
 
 The cost of one configuration is the mean over its runs of sum(weight * term). Metric keys are the dotted keys of
-``metrics.json`` (README "Metrics") plus ``saturated_fraction.pan`` / ``.tilt`` (twin/sweep/runner.py).
+``metrics.json`` (README "Metrics") plus ``saturated_fraction.pan`` / ``.tilt`` (twin/sweep/runner.py): a sweep's
+``metrics`` and a tune's ``[cost]`` keys are checked against the names the spec's runs produce
+(twin/evaluation/metrics.py ``run_metric_names``) before anything runs, and so is the duration against each
+scenario's statistics window (a run that ends before it opens has no statistics).
 """
 from __future__ import annotations
 
+import difflib
 import itertools
 import math
 import tomllib
@@ -232,9 +236,10 @@ def _read(path: str | Path) -> tuple[Path, dict]:
         raise SpecError(f"{p}: not valid TOML ({e})") from None
 
 
-def _try_config(path: Path, scenario: str, controller: str, overrides: dict[str, Any], where: str) -> None:
+def _try_config(path: Path, scenario: str, controller: str, overrides: dict[str, Any], where: str) -> Any:
     """The overrides build this scenario's twin and controller (before anything runs): unknown keys, wrong types
-    and values the dataclasses refuse are errors naming the file and the table."""
+    and values the dataclasses refuse are errors naming the file and the table. Returns the controller (None for
+    the oracle, which is built inside a run only)."""
     from scenarios.loader import load
     from twin.run import make_controller, twin_config
     s = load(scenario)
@@ -244,10 +249,89 @@ def _try_config(path: Path, scenario: str, controller: str, overrides: dict[str,
     try:
         cfg = twin_config(s, twin_o)
         if controller != "oracle":           # the oracle reads the twin's truth: it is built inside a run only
-            make_controller(controller, s, ctrl_o, s.experiment.desired_euler if s.experiment else None,
-                            period_s=cfg.model.loop.controller_dt_s, drive=cfg.model.drive)
+            return make_controller(controller, s, ctrl_o, s.experiment.desired_euler if s.experiment else None,
+                                   period_s=cfg.model.loop.controller_dt_s, drive=cfg.model.drive)
     except ParameterError as e:
         raise SpecError(f"{path}: {where}: {' '.join(str(e).split())}") from None
+    return None
+
+
+#: the shortest statistics window a sweep or tune accepts [s]: 20 controller ticks, 30 video frames (a shorter one
+#: has few samples, none at all for the image motion or the tracking error when it is a few ticks long)
+MIN_STATISTICS_S = 1.0
+
+
+def statistics_window(scenario: str, controller: Any, duration_s: float) -> tuple[float, float, str]:
+    """(when a run's statistics window opens [s, on the scenario's clock], the shortest duration that leaves a
+    window of ``MIN_STATISTICS_S`` [s], what the start-up before the controller's is) for this scenario and
+    controller object (None: no power-on calibration), as twin/run.py sets the window: after the base's start-up
+    ([base] start_still_s + fade_in_s + start_dwell_s) or a power-on calibration that runs inside the scenario,
+    whichever ends later, plus the controller's start-up, min(DEFAULT_TRANSIENT_S, duration / 4)."""
+    from scenarios.loader import load
+    from twin.evaluation.metrics import DEFAULT_TRANSIENT_S as D
+    s = load(scenario)
+    need = float(getattr(controller, "power_on_still_s", 0.0) or 0.0)
+    pre = need if s.calibration_still_s is None else float(s.calibration_still_s)
+    if not (need > 0.0 and pre > 0.0 and s.experiment is None):
+        pre = 0.0                                  # no still phase before the scenario (twin/run.py StillFirst)
+    base_keys = [f"{k} = {s.base[k]:g} s" for k in ("start_still_s", "fade_in_s", "start_dwell_s") if k in s.base]
+    why = (f"the base's {s.settle_s:g} s start-up ([base] {' + '.join(base_keys)})" if base_keys
+           else "no base start-up")
+    start = s.settle_s
+    if need - pre > start:
+        start = need - pre
+        why = (f"the controller's {need:g} s power-on calibration"
+               + (f" ({pre:g} s of it on the still base before the scenario)" if pre else ""))
+    opens = start + min(D, duration_s / 4.0)
+    w = MIN_STATISTICS_S            # the root of d - start - min(D, d / 4) = w
+    minimum = start + D + w if start + w >= 3.0 * D else 4.0 * (start + w) / 3.0
+    return opens, minimum, why
+
+
+def _check_duration(path: Path, scenario: str, controller: Any, duration_s: float | None, where: str) -> None:
+    """A duration whose runs would end before (or just after) the statistics window opens is an error (every
+    statistic would be None, or rest on a handful of samples): one line with the scenario's start-up and the
+    shortest duration."""
+    from scenarios.loader import load
+    from twin.evaluation.metrics import DEFAULT_TRANSIENT_S as D
+    s = load(scenario)
+    dur = float(duration_s if duration_s is not None else s.duration_s)
+    opens, minimum, why = statistics_window(scenario, controller, dur)
+    if dur - opens >= MIN_STATISTICS_S - 1e-9:
+        return
+    key = "duration_s" if duration_s is not None else (f"duration_s (not set: {s.name}'s own duration_s = {dur:g} "
+                                                        f"in {s.source or s.name})")
+    raise SpecError(f"{path}: {key} = {dur:g} is too short for {s.name}{where}: its statistics window opens at "
+                    f"{opens:g} s, after {why} and the controller's start-up of min({D:g} s, duration_s / 4) = "
+                    f"{min(D, dur / 4.0):g} s; expected duration_s >= {minimum:g} s (a statistics window of at least "
+                    f"{MIN_STATISTICS_S:g} s)")
+
+
+def _metric_names(scenarios: tuple[str, ...], controllers: tuple[str, ...]) -> set[str]:
+    """Every name a run of these scenarios and controllers has a column for (twin/evaluation/metrics.py
+    ``run_metric_names``: the experiment's, the hold baseline's and the EIS's where they apply) plus the sweep's
+    own ``saturated_fraction.pan`` / ``.tilt``."""
+    from scenarios.loader import load
+    from twin.evaluation.metrics import run_metric_names
+    from twin.run import _needs_baseline, eis_settings
+    out = {"saturated_fraction.pan", "saturated_fraction.tilt"}
+    for sc in scenarios:
+        s = load(sc)
+        exp = s.experiment.meta() if s.experiment else None
+        eis = eis_settings(s, None, {}) is not None
+        for c in controllers:
+            out |= set(run_metric_names(experiment=exp, baseline=_needs_baseline(s, c), eis=eis))
+    return out
+
+
+def _check_metric(path: Path, where: str, key: str, valid: set[str]) -> None:
+    if key in valid:
+        return
+    near = difflib.get_close_matches(key, sorted(valid), n=3, cutoff=0.6)
+    hint = (f"nearest: {', '.join(near)}" if near else
+            "e.g. los_error_deg.rms, image_motion_px.tele.rms, attenuation_db")
+    raise SpecError(f"{path}: {where} is not a metric of a run of this spec; {hint} (the names: docs/sweeps.md "
+                    "\"The output folder\", results.parquet's columns)")
 
 
 def _where(sources: dict[str, str], config: dict[str, Any]) -> str:
@@ -334,6 +418,9 @@ def load_sweep(path: str | Path, check: bool = True) -> SweepSpec:
                      duration_s=_duration(p, doc.get("duration_s")), description=desc, metrics=tuple(metrics),
                      overrides=overrides, grid=tuple(grid), samples=samples, sample_seed=sample_seed,
                      sample_params=ranges)
+    valid = _metric_names(spec.scenarios, spec.controllers)
+    for i, m in enumerate(spec.metrics):
+        _check_metric(p, f"metrics[{i}] = {m!r}", m, valid)
     if check:
         sources = {**{k: "[overrides]" for k, _ in overrides}, **{k: "[grid]" for k, _ in grid},
                    **{r.key: "[random.params]" for r in ranges}}
@@ -346,7 +433,8 @@ def load_sweep(path: str | Path, check: bool = True) -> SweepSpec:
             for s in spec.scenarios:
                 for c in spec.controllers:
                     cfg = {k: v for k, v in config.items() if c != "hold" or not k.startswith("controller.")}
-                    _try_config(p, s, c, cfg, _where(sources, cfg))
+                    ctrl = _try_config(p, s, c, cfg, _where(sources, cfg))
+                    _check_duration(p, s, ctrl, spec.duration_s, f" with {c}")
     return spec
 
 
@@ -432,12 +520,20 @@ def load_tune(path: str | Path, check: bool = True) -> TuneSpec:
                     cost=tuple(cost), holdout_seeds=holdout, duration_s=_duration(p, doc.get("duration_s")),
                     trials=doc.get("trials", 40), sampler_seed=doc.get("sampler_seed", 0), description=desc,
                     overrides=overrides)
+    valid = _metric_names(spec.scenarios, (spec.controller,))
+    for t in spec.cost:
+        _check_metric(p, f"cost.{_q(t.key)}", t.key, valid)
     if check:
         for k, v in overrides:
             for s in spec.scenarios:
                 _try_config(p, s, spec.controller, {k: v}, f"[overrides] {_q(k)}")
+        for s in spec.scenarios:
+            ctrl = _try_config(p, s, spec.controller, dict(overrides), "[overrides]")
+            _check_duration(p, s, ctrl, spec.duration_s, f" with {spec.controller}")
         for r in params:
             for v in r.extremes():
                 for s in spec.scenarios:
-                    _try_config(p, s, spec.controller, {**dict(overrides), r.key: v}, f"[params] {_q(r.key)} = {v!r}")
+                    ctrl = _try_config(p, s, spec.controller, {**dict(overrides), r.key: v},
+                                       f"[params] {_q(r.key)} = {v!r}")
+                    _check_duration(p, s, ctrl, spec.duration_s, f" with {spec.controller} ({r.key} = {v!r})")
     return spec
