@@ -15,6 +15,7 @@ tables) and ``report.md``.
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
@@ -124,9 +125,11 @@ class _Cost:
                     raise SpecError(f"{self.spec.path}: cost.\"{t.key}\" is not a metric of a run; metrics: "
                                     f"{', '.join(keys)}")
                 if r[t.key] is None:
-                    raise SpecError(f"{self.spec.path}: cost.\"{t.key}\" has no value on {r['scenario']} seed "
-                                    f"{r['seed']} at duration_s = {r['duration_s']:g} (too short for the statistics "
-                                    "window?); expected a metric every run has")
+                    raise SpecError(f"{self.spec.path}: cost.\"{t.key}\" has no value on the hand design's run "
+                                    f"{r['run_id']} ({r['scenario']} seed {r['seed']}, {self.spec.controller}); "
+                                    "expected a metric this controller and scenario produce (e.g. no "
+                                    "saturated_fraction without a rate limit, no attenuation_db on a still base)"
+                                    + (f"; its warnings: {'; '.join(r['warnings'])}" if r.get("warnings") else ""))
                 if t.relative and r[t.key] == 0:
                     raise SpecError(f"{self.spec.path}: cost.\"{t.key}\" is relative but the hand design's value is "
                                     f"0 on {r['scenario']} seed {r['seed']}; expected relative = false for it")
@@ -156,24 +159,64 @@ def _suggest(trial, r) -> Any:
     return trial.suggest_float(r.key, r.low, r.high, log=r.log)
 
 
-def _study(spec: TuneSpec, out: Path):
-    import optuna
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
+def trial_seed(sampler_seed: int, n: int) -> int:
+    """The sampler's seed for the trial that follows ``n`` finished ones: a function of ``sampler_seed`` and ``n``
+    alone, so a study's trials depend on its seed and its history only (not on how many sessions ran it)."""
+    return int(np.random.SeedSequence([sampler_seed, n]).generate_state(1)[0])
+
+
+def _sampler(seed: int):
     import warnings
-    storage = optuna.storages.RDBStorage(f"sqlite:///{(out / 'study.db').resolve()}")
-    study = optuna.create_study(study_name=STUDY_NAME, storage=storage, direction="minimize", load_if_exists=True)
-    # a resumed study gets a sampler seed of its own (seed, trials so far): the same seed again would propose the
-    # same random start-up values the first session tried
-    n = len(study.get_trials(deepcopy=False))
-    seed = spec.sampler_seed if n == 0 else int(np.random.SeedSequence([spec.sampler_seed, n]).generate_state(1)[0])
+    import optuna
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)    # multivariate TPE
-        sampler = optuna.samplers.TPESampler(seed=seed, multivariate=True)
-    study = optuna.load_study(study_name=STUDY_NAME, storage=storage, sampler=sampler)
+        return optuna.samplers.TPESampler(seed=seed, multivariate=True)
+
+
+def _finished(study) -> list:
     from optuna.trial import TrialState
+    return study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED))
+
+
+def open_study(path: Path):
+    """The study in the SQLite file ``path`` (created if missing). A trial left running (the process was killed)
+    is marked failed: it has no cost, the sampler ignores it, and the next trial proposes its values again (same
+    history, same seed: :func:`optimize`)."""
+    import optuna
+    from optuna.trial import TrialState
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    storage = optuna.storages.RDBStorage(f"sqlite:///{path.resolve()}")
+    study = optuna.create_study(study_name=STUDY_NAME, storage=storage, direction="minimize", load_if_exists=True,
+                                sampler=_sampler(0))
     for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
         storage.set_trial_state_values(t._trial_id, TrialState.FAIL)    # interrupted before: not resumed as such
     return study
+
+
+def optimize(study, objective, total: int, sampler_seed: int, on_trial=None) -> None:
+    """Ask and tell trials one at a time until the study has ``total`` finished (complete or pruned) ones. Before
+    each ask the sampler (multivariate TPE) is made anew with :func:`trial_seed` (``sampler_seed``, finished trials
+    so far): a trial's values depend on the seed and the study's history only, so a study run in one session, or
+    extended (``--trials``), or interrupted and resumed, has the trials of a fresh one of the same length (given
+    the same costs: the twin is deterministic). ``objective(trial)`` returns the cost or raises
+    ``optuna.TrialPruned``; anything else (Ctrl-C) marks the trial failed and propagates."""
+    import optuna
+    from optuna.trial import TrialState
+    while (n := len(_finished(study))) < total:
+        study.sampler = _sampler(trial_seed(sampler_seed, n))
+        trial = study.ask()
+        try:
+            value = objective(trial)
+        except optuna.TrialPruned:
+            study.tell(trial, state=TrialState.PRUNED)
+        except BaseException:
+            with contextlib.suppress(Exception):
+                study.tell(trial, state=TrialState.FAIL)
+            raise
+        else:
+            study.tell(trial, value)
+        if on_trial is not None:
+            on_trial(study, trial)
 
 
 def run_tune(spec: TuneSpec, out: str | Path, *, jobs: int | None = None, ray: str | None = None,
@@ -188,13 +231,14 @@ def run_tune(spec: TuneSpec, out: str | Path, *, jobs: int | None = None, ray: s
     hand = hand_values(spec)
     hand_cfg = {**dict(spec.overrides), **hand}
     with make_backend(jobs, ray) as backend:
-        ref_tasks = make_tasks(spec.scenarios, [spec.controller], [hand_cfg], spec.seeds, spec.duration_s)
+        varied = [r.key for r in spec.params]     # the rows' param.* columns: tables and plots name them by value
+        ref_tasks = make_tasks(spec.scenarios, [spec.controller], [hand_cfg], spec.seeds, spec.duration_s, varied)
         ref_rows = execute_tasks(ref_tasks, out, backend, progress=progress, desc="hand design").rows
         cost = _Cost(spec, ref_rows)
         cost.check_reference(ref_rows)
         hand_cost = cost(ref_rows)[0]
-        study = _study(spec, out)
-        finished = [t for t in study.get_trials(deepcopy=False) if t.state in (TrialState.COMPLETE, TrialState.PRUNED)]
+        study = open_study(out / "study.db")
+        finished = _finished(study)
         hand_tried = any(t.user_attrs.get("hand_design") and t.state in (TrialState.COMPLETE, TrialState.PRUNED,
                                                                            TrialState.WAITING)
                          for t in study.get_trials(deepcopy=False))
@@ -210,7 +254,7 @@ def run_tune(spec: TuneSpec, out: str | Path, *, jobs: int | None = None, ray: s
             except SpecError as e:
                 trial.set_user_attr("pruned_because", str(e).split(": ", 2)[-1])
                 raise optuna.TrialPruned() from None
-            tasks = make_tasks(spec.scenarios, [spec.controller], [cfg], spec.seeds, spec.duration_s)
+            tasks = make_tasks(spec.scenarios, [spec.controller], [cfg], spec.seeds, spec.duration_s, varied)
             rows = execute_tasks(tasks, out, backend, progress=False).rows
             c, terms, why = cost(rows)
             if c is None:
@@ -220,9 +264,8 @@ def run_tune(spec: TuneSpec, out: str | Path, *, jobs: int | None = None, ray: s
                 trial.set_user_attr(f"term:{k}", v)
             return c
 
-        remaining = max(0, total - len(finished))
-        bar = tqdm(total=total, initial=len(finished), desc="tune", unit="trial", disable=not progress,
-                   dynamic_ncols=True)
+        bar = tqdm(total=total, initial=min(len(finished), total), desc="tune", unit="trial",
+                   disable=not progress, dynamic_ncols=True)
 
         def callback(st, tr):
             bar.update(1)
@@ -231,8 +274,7 @@ def run_tune(spec: TuneSpec, out: str | Path, *, jobs: int | None = None, ray: s
             except ValueError:
                 pass
         try:
-            if remaining:
-                study.optimize(objective, n_trials=remaining, callbacks=[callback], catch=())
+            optimize(study, objective, total, spec.sampler_seed, on_trial=callback)
         finally:
             bar.close()
         trials_all = study.get_trials(deepcopy=False)
@@ -260,7 +302,7 @@ def run_tune(spec: TuneSpec, out: str | Path, *, jobs: int | None = None, ray: s
         _convergence_plot(paths["convergence"], trials_all, hand_cost)
         if spec.holdout_seeds:
             tasks = make_tasks(spec.scenarios, [spec.controller], [hand_cfg, best_cfg], spec.holdout_seeds,
-                               spec.duration_s)
+                               spec.duration_s, varied)
             rows = execute_tasks(tasks, out, backend, progress=progress, desc="held-out seeds").rows
             ho = out / "holdout"
             ho.mkdir(exist_ok=True)
@@ -283,7 +325,9 @@ def _trials_csv(trials, spec: TuneSpec) -> str:
         w.writerow([t.number, t.state.name, "" if t.value is None else repr(t.value)]
                    + [t.params.get(r.key, "") for r in spec.params]
                    + [t.user_attrs.get(k, "") for k in terms]
-                   + ["hand design" if t.user_attrs.get("hand_design") else t.user_attrs.get("pruned_because", "")])
+                   + ["interrupted: no cost; its values were proposed again as the next trial"
+                      if t.state.name == "FAIL" else "hand design" if t.user_attrs.get("hand_design")
+                      else t.user_attrs.get("pruned_because", "")])
     return buf.getvalue()
 
 
@@ -307,6 +351,8 @@ def _convergence_plot(path: Path, trials, hand_cost: float | None) -> None:
     log = bool(costs) and min(costs) > 0 and max(costs) / min(costs) > 20
     if log:       # a few trials that lose steps cost 100x the rest: a log axis keeps the convergence readable
         ax.set_yscale("log")
+    from matplotlib.ticker import MaxNLocator
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))      # trial numbers are integers
     ax.set_xlabel("trial")
     ax.set_ylabel("cost (tuning seeds)" + (", log scale" if log else ""))
     ax.grid(alpha=0.3)
