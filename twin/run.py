@@ -410,15 +410,18 @@ def _needs_baseline(s: Scenario, controller_name: str) -> bool:
     return controller_name != "hold" and s.base.get("kind", "still") != "still" and s.experiment is None
 
 
-def _hold_los(s: Scenario, cfg: TwinConfig, base: Any, meta: dict[str, Any], transient_s: float) -> dict | None:
-    """``los_error_deg`` of the camera held still (motors at rest) on the same base motion, seed and twin."""
+def _hold_figures(s: Scenario, cfg: TwinConfig, base: Any, meta: dict[str, Any], transient_s: float) -> dict:
+    """The camera held still (motors at rest) on the same base motion, seed and twin, pointed along the desired axis
+    at t = 0: its ``los_error_deg`` statistics (rms, p95, max; none when the statistics window is empty) with
+    ``jitter`` (its ``los_jitter_deg``) and ``start_pan_tilt_deg`` (the held pan and tilt [deg])."""
     desired = _truth_desired_fn(s, base)
     pan0, tilt0 = pointing_at_desired(Twin(cfg, base, seed=s.seed), desired(0.0))
     hold = Twin(replace(cfg, initial_pan_rad=pan0, initial_tilt_rad=tilt0), base, seed=s.seed)
     st = _streamed(s.duration_s, None, meta, transient_s)
     hrec = hold.run(HoldController(cfg.model.loop.controller_dt_s), s.duration_s, desired_fn=desired,
                     **_stream_kw(st, cfg))
-    return _metrics_of(hrec, st, meta, transient_s)["los_error_deg"]
+    hm = _metrics_of(hrec, st, meta, transient_s)
+    return {**(hm["los_error_deg"] or {}), "jitter": hm["los_jitter_deg"], "start_pan_tilt_deg": [pan0 / DEG, tilt0 / DEG]}
 
 
 def scenario_twin_config(s: Scenario) -> TwinConfig:
@@ -429,17 +432,19 @@ def scenario_twin_config(s: Scenario) -> TwinConfig:
 
 def hold_baseline(scenario: Scenario | str | Path, *, duration_s: float | None = None, seed: int | None = None,
                   overrides: dict[str, Any] | None = None) -> dict | None:
-    """The hold baseline of :func:`run`'s ``attenuation_db`` (its ``los_error_hold_deg``), computed alone so that
-    a batch computes it once per (scenario, seed, duration, twin overrides) and hands it to every run there as
-    ``run(..., baseline=that)``. It does not depend on the controller: ``controller.*`` overrides are ignored.
-    None where :func:`run` computes no baseline (a still base, an experiment)."""
+    """The hold baseline of :func:`run`'s ``attenuation_db`` and ``attenuation_jitter_db``, computed alone so that a
+    batch computes it once per (scenario, seed, duration, twin overrides) and hands it to every run there as
+    ``run(..., baseline=that)``: the held camera's LOS error statistics (``rms``, ``p95``, ``max``: the run's
+    ``los_error_hold_deg``) with ``jitter`` (its ``los_jitter_hold_deg``) and ``start_pan_tilt_deg``. It does not
+    depend on the controller: ``controller.*`` overrides are ignored. None where :func:`run` computes no baseline
+    (a still base, an experiment)."""
     s = resolve_scenario(scenario, duration_s=duration_s, seed=seed, overrides=overrides)
     if not _needs_baseline(s, ""):
         return None
     cfg = scenario_twin_config(s)
     meta = {"scenario": s.name, "seed": s.seed, "duration_s": s.duration_s, "experiment": None}
     base = with_base_faults(s.make_base(), as_faults(s.faults, f"{s.name}: [[faults]]"))   # as run()'s own hold
-    return _hold_los(s, cfg, base, meta, s.settle_s + min(DEFAULT_TRANSIENT_S, s.duration_s / 4))
+    return _hold_figures(s, cfg, base, meta, s.settle_s + min(DEFAULT_TRANSIENT_S, s.duration_s / 4))
 
 
 def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *, duration_s: float | None = None,
@@ -460,7 +465,7 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
 
     ``baseline``: True simulates the hold baseline for ``attenuation_db``; False skips it; a mapping is a baseline
     computed before by :func:`hold_baseline` for the same scenario, seed, duration and twin overrides (the caller
-    keys it so), used as is.
+    keys it so), used as is (the same figures as a run that simulates its own).
 
     ``segment_s``: a run longer than ``STREAM_ABOVE_S`` (600 s, the power-on still included) is processed in segments
     of ``STREAM_SEGMENT_S`` (60 s) with memory that does not grow with its duration (docs/speed.md, "Long runs");
@@ -602,8 +607,13 @@ def run(scenario: Scenario | str | Path, controller: str | Any | None = None, *,
                         progress=part(n_ticks), **(cam_kw if video else {}))
     baseline_fine = None
     if want_hold:
-        if given is not None:
-            hold_los, hold_jit = given, None
+        if given is not None:            # hold_baseline's figures (an older mapping: the LOS statistics alone)
+            hold_jit, hold_start = given.pop("jitter", None), given.pop("start_pan_tilt_deg", None)
+            hold_los = given or None
+            if hold_jit is not None:
+                metrics["los_jitter_hold_deg"] = hold_jit
+            if hold_start is not None:
+                metrics["hold_start_pan_tilt_deg"] = list(hold_start)
         else:
             hm = _metrics_of(hrec, hst, meta, transient)
             hold_los, hold_jit = hm["los_error_deg"], hm["los_jitter_deg"]

@@ -153,9 +153,10 @@ def test_the_hold_baseline_alone_sees_the_base_faults_as_run_does():
     from twin.run import hold_baseline, run
     sets = {"faults": [{"kind": "base_fast_turn", "start_s": 9.0}]}
     alone = hold_baseline("boat", duration_s=14.0, seed=0, overrides=sets)
-    own = run("boat", "thesis-ff", duration_s=14.0, seed=0, overrides=sets,
-              record=False).metrics["los_error_hold_deg"]
-    assert alone == own and alone["rms"] > 20.0          # the held camera turned with the base (160 deg)
+    own = run("boat", "thesis-ff", duration_s=14.0, seed=0, overrides=sets, record=False).metrics
+    jitter, start = alone.pop("jitter"), alone.pop("start_pan_tilt_deg")
+    assert alone == own["los_error_hold_deg"] and alone["rms"] > 20.0   # the held camera turned with the base (160 deg)
+    assert jitter == own["los_jitter_hold_deg"] and start == own["hold_start_pan_tilt_deg"]
 
 
 def test_thermal_calibration_of_the_scenarios_own_unit(tmp_path, monkeypatch):

@@ -72,31 +72,10 @@ class BaselineTask:
                        "overrides": [list(kv) for kv in self.twin_overrides], "format": self.FORMAT})
 
     def compute(self) -> dict[str, Any] | None:
-        """The value (class doc): twin/run.py's own hold baseline (``hold_baseline``), which keeps the LOS error
-        only, with the held camera's jitter too."""
-        from dataclasses import replace
+        """The value (class doc): :func:`twin.run.hold_baseline`."""
         import twin.run as R
-        from controllers.core.interface import HoldController
-        from twin.evaluation.metrics import DEFAULT_TRANSIENT_S
-        from twin.faults.inject import as_faults, with_base_faults
-        from twin.loop.twin import Twin
-        s = R.resolve_scenario(self.scenario, duration_s=self.duration_s, seed=self.seed,
+        return R.hold_baseline(self.scenario, duration_s=self.duration_s, seed=self.seed,
                                overrides=dict(self.twin_overrides))
-        if not R._needs_baseline(s, ""):
-            return None
-        cfg = R.scenario_twin_config(s)
-        meta = {"scenario": s.name, "seed": s.seed, "duration_s": s.duration_s, "experiment": None}
-        base = with_base_faults(s.make_base(), as_faults(s.faults, f"{s.name}: [[faults]]"))   # as run()'s own hold
-        transient = s.settle_s + min(DEFAULT_TRANSIENT_S, s.duration_s / 4)
-        desired = R._truth_desired_fn(s, base)
-        pan0, tilt0 = R.pointing_at_desired(Twin(cfg, base, seed=s.seed), desired(0.0))
-        hold = Twin(replace(cfg, initial_pan_rad=pan0, initial_tilt_rad=tilt0), base, seed=s.seed)
-        st = R._streamed(s.duration_s, None, meta, transient)
-        hrec = hold.run(HoldController(cfg.model.loop.controller_dt_s), s.duration_s, desired_fn=desired,
-                        **R._stream_kw(st, cfg))
-        hm = R._metrics_of(hrec, st, meta, transient)
-        return {**(hm["los_error_deg"] or {}), "jitter": hm["los_jitter_deg"],
-                "start_pan_tilt_deg": [pan0 / R.DEG, tilt0 / R.DEG]}
 
 
 @dataclass(frozen=True)
@@ -228,7 +207,7 @@ def execute(task: BaselineTask | tuple[RunTask, Any]) -> dict[str, Any]:
     unstable simulation is a row with status "unstable" and the reason in ``error``, not a failed sweep."""
     from collections.abc import Mapping
     import twin.run
-    from twin.evaluation.metrics import attenuation_db, run_metric_names
+    from twin.evaluation.metrics import run_metric_names
     from twin.loop.twin import SimulationUnstableError
     if isinstance(task, BaselineTask):
         try:
@@ -244,7 +223,6 @@ def execute(task: BaselineTask | tuple[RunTask, Any]) -> dict[str, Any]:
     warnings: list[str] = []
     if isinstance(base, Mapping) and "los_error_hold_deg" in base:      # the whole baseline document
         base = base["los_error_hold_deg"]
-    hold: dict[str, Any] | None = None           # the shared baseline's figures, set on the run's metrics below
     if rt.controller == "hold":
         baseline: Any = False
     elif isinstance(base, Mapping) and "error" in base:
@@ -252,10 +230,7 @@ def execute(task: BaselineTask | tuple[RunTask, Any]) -> dict[str, Any]:
         warnings.append(f"no attenuation_db / attenuation_jitter_db: the hold baseline's simulation went unstable "
                         f"({base['error']})")
     elif isinstance(base, Mapping) and "jitter" in base:
-        los = {k: v for k, v in base.items() if k not in ("jitter", "start_pan_tilt_deg")} or None
-        hold = {"los_error_hold_deg": los, "los_jitter_hold_deg": base["jitter"],
-                "hold_start_pan_tilt_deg": base.get("start_pan_tilt_deg")}
-        baseline = los or {}
+        baseline = base                          # twin.run.hold_baseline's figures: run() uses them as its own
     else:       # none (the scenario needs none, or it is missing) or an older one without the jitter: its own
         baseline = base is not None or twin.run._needs_baseline(
             twin.run.resolve_scenario(rt.scenario, duration_s=rt.duration_s, seed=rt.seed,
@@ -269,11 +244,6 @@ def execute(task: BaselineTask | tuple[RunTask, Any]) -> dict[str, Any]:
         row.update(status="unstable", error=str(e).splitlines()[0])
         return row
     m = r.metrics
-    if hold is not None and "los_error_hold_deg" in m:      # what run() computes from its own hold (twin/run.py)
-        m.update(hold)
-        jit = hold["los_jitter_hold_deg"]
-        m["attenuation_jitter_db"] = (attenuation_db(jit["rms"], m["los_jitter_deg"]["rms"])
-                                      if jit and m["los_jitter_deg"] else None)
     warnings += list(m.get("warnings") or [])
     names = run_metric_names(experiment=r.meta.get("experiment"), baseline="los_error_hold_deg" in m,
                              eis="eis" in m)
