@@ -576,6 +576,11 @@ def _check_sweep_flags(a: argparse.Namespace, kind: str) -> Path:
         raise UserError("--ray '': expected local, auto or a cluster address HOST:PORT")
     if a.ray is not None:
         import importlib.util
+        from twin.sweep.runner import BackendError, parse_ray_address
+        try:
+            parse_ray_address(a.ray)
+        except BackendError as e:
+            raise UserError(str(e)) from None
         if importlib.util.find_spec("ray") is None:
             raise UserError(f"--ray {a.ray}: Ray is not installed; pip install 'ptz-twin[ray]'")
     out = Path(a.out) if a.out else Path("runs") / f"{kind}-{Path(a.spec).stem}"
@@ -583,23 +588,42 @@ def _check_sweep_flags(a: argparse.Namespace, kind: str) -> Path:
     return out
 
 
-def _interrupted(kind: str, a: argparse.Namespace, out: Path) -> int:
-    """Ctrl-C: every file in ``out`` is whole (each is written to a temporary name and renamed); say how to resume."""
+def _interrupted(kind: str, a: argparse.Namespace, out: Path, exc: BaseException | None = None) -> int:
+    """Ctrl-C or SIGTERM (``exc`` a twin.sweep.runner.Terminated): every file in ``out`` is whole (each is written to
+    a temporary name and renamed) and the workers are ended; say how to resume, with every flag that was given
+    (``--trials`` changes the result)."""
+    import shlex
+    from twin.sweep.runner import Terminated
+    term = isinstance(exc, Terminated)
     n = len(list((out / "runs").glob("*.json"))) if (out / "runs").is_dir() else 0
-    print(f"\nptz-twin {kind}: interrupted; {n} finished runs kept in {out}/runs/ (no partial file). The same "
-          f"command resumes: ptz-twin {kind} {a.spec} --out {out}", file=sys.stderr)
-    return 130      # 128 + SIGINT, what a shell reports for an interrupted command
+    cmd = ["ptz-twin", kind, str(a.spec)]
+    if a.jobs is not None:
+        cmd += ["--jobs", str(a.jobs)]
+    if a.ray is not None:
+        cmd += ["--ray", a.ray]
+    cmd += ["--out", str(out)]
+    if getattr(a, "trials", None) is not None:
+        cmd += ["--trials", str(a.trials)]
+    if a.quiet:
+        cmd.append("--quiet")
+    print(f"\nptz-twin {kind}: interrupted{' (SIGTERM)' if term else ''}; {n} finished runs kept in {out}/runs/ "
+          f"(no partial file). The same command resumes: {shlex.join(cmd)}", file=sys.stderr)
+    return 143 if term else 130     # 128 + SIGTERM / SIGINT, what a shell reports for a command ended by it
 
 
 def cmd_sweep(a: argparse.Namespace) -> int:
     out = _check_sweep_flags(a, "sweep")
     from twin.sweep.spec import load_sweep
-    from twin.sweep.runner import run_sweep
+    from twin.sweep.runner import BackendError, run_sweep, sigterm_as_interrupt
     spec = load_sweep(a.spec)
     try:
-        report, paths = run_sweep(spec, out, jobs=a.jobs, ray=a.ray, progress=not a.quiet and sys.stderr.isatty())
-    except KeyboardInterrupt:
-        return _interrupted("sweep", a, out)
+        with sigterm_as_interrupt():      # `timeout`, `kill`: as Ctrl-C (workers ended, finished runs kept), status 143
+            report, paths = run_sweep(spec, out, jobs=a.jobs, ray=a.ray,
+                                      progress=not a.quiet and sys.stderr.isatty())
+    except KeyboardInterrupt as e:
+        return _interrupted("sweep", a, out, e)
+    except BackendError as e:         # --jobs that cannot fit, --ray that cannot connect: nothing was written
+        raise UserError(str(e)) from None
     print(f"ptz-twin sweep {a.spec}: {len(report.rows)} runs ({report.ran} run now, {report.reused} from before, "
           f"{report.baselines_ran} hold baselines)  ->  {out}/")
     table = paths["summary"].read_text().split("## Configurations")[0]
@@ -612,11 +636,21 @@ def cmd_tune(a: argparse.Namespace) -> int:
     out = _check_sweep_flags(a, "tune")
     from twin.sweep.spec import load_tune
     from twin.sweep.tune import run_tune
+    from twin.sweep.runner import BackendError, make_tasks, plan_workers, ray_connection, sigterm_as_interrupt
     spec = load_tune(a.spec)
     try:
-        r = run_tune(spec, out, jobs=a.jobs, ray=a.ray, trials=a.trials, progress=not a.quiet and sys.stderr.isatty())
-    except KeyboardInterrupt:
-        return _interrupted("tune", a, out)
+        with sigterm_as_interrupt():      # `timeout`, `kill`: as Ctrl-C (workers ended, finished runs kept), status 143
+            # the most runs at once: one trial's (scenarios x seeds) or the held-out check's (2 configurations)
+            tasks = make_tasks(spec.scenarios, [spec.controller], [dict(spec.overrides)], spec.seeds, spec.duration_s)
+            batch = max(len(tasks), 2 * len(spec.scenarios) * len(spec.holdout_seeds))
+            jobs = plan_workers(a.jobs, a.ray, batch, max(t.duration_s for t in tasks), out)
+            with ray_connection(a.ray, jobs):     # connected before run_tune writes anything
+                r = run_tune(spec, out, jobs=jobs, ray=a.ray, trials=a.trials,
+                             progress=not a.quiet and sys.stderr.isatty())
+    except KeyboardInterrupt as e:
+        return _interrupted("tune", a, out, e)
+    except BackendError as e:         # --jobs that cannot fit, --ray that cannot connect: nothing was written
+        raise UserError(str(e)) from None
     print(f"ptz-twin tune {a.spec}: {r.trials_complete} trials ({r.trials_pruned} pruned); best cost "
           f"{r.best_cost:.4g} (trial {r.best_trial}), hand design {r.hand_cost:.4g}  ->  {out}/")
     print(f"best parameters: {r.paths['best']}   report: {r.paths['report']}")
@@ -758,9 +792,11 @@ def build_parser() -> argparse.ArgumentParser:
         w = sub.add_parser(name, help=help_, description=help_[0].upper() + help_[1:] + "; examples in "
                            "scenarios/sweeps/.")
         w.add_argument("spec", help="the spec file (.toml), e.g. scenarios/sweeps/sea-states.toml")
-        w.add_argument("--jobs", type=int, help="parallel runs (default: all cores; with --ray local: its CPUs)")
+        w.add_argument("--jobs", type=int, help="parallel runs (default: all cores; at most one per run to do, "
+                       "refused when they cannot fit in memory; with --ray local: its CPUs; a cluster ignores it)")
         w.add_argument("--ray", metavar="ADDRESS|auto|local", help="run on Ray: local starts it here, auto or "
-                       "HOST:PORT joins a running cluster (pip install 'ptz-twin[ray]')")
+                       "HOST:PORT joins a running cluster, ray://HOST:PORT as a Ray Client "
+                       "(pip install 'ptz-twin[ray]')")
         w.add_argument("--out", help=f"output folder (default runs/{name}-<spec name>/; the same folder resumes)")
         if name == "tune":
             w.add_argument("--trials", type=int, help="total number of trials (default: the spec's trials)")

@@ -8,9 +8,13 @@ renamed), so an interrupted sweep leaves no half-written file and resumes with t
 combined tables are rebuilt from those files (twin/sweep/tables.py).
 
 Backends share one interface, :class:`Backend` ``.imap(fn, items)``: results in completion order. ``LocalBackend``
-uses a ``multiprocessing.Pool`` (``jobs == 1``: in this process); ``RayBackend`` submits ``ray.remote`` tasks
-(``--ray local`` starts Ray in this process with ``num_cpus = jobs``; ``--ray auto`` / ``--ray HOST:PORT`` joins a
-running cluster, whose nodes need ptz-twin installed: docs/sweeps.md).
+uses a ``multiprocessing.Pool`` of at most one process per item (``jobs == 1``: in this process); ``RayBackend``
+submits ``ray.remote`` tasks (``--ray local`` starts Ray in this process with ``num_cpus = jobs``; ``--ray auto`` /
+``--ray HOST:PORT`` joins a running cluster, whose nodes need ptz-twin installed: docs/sweeps.md).
+:func:`plan_workers` caps ``--jobs`` at the runs still to do and refuses local processes that cannot fit in memory
+(the estimate of ``ptz-twin run --seeds --jobs``); :func:`connect_ray` connects before anything is written and turns
+a missing cluster into one line (:class:`BackendError`); :func:`sigterm_as_interrupt` makes SIGTERM stop a sweep as
+Ctrl-C does.
 """
 from __future__ import annotations
 
@@ -21,6 +25,7 @@ import math
 import multiprocessing
 import os
 import signal
+import socket
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -156,8 +161,11 @@ def metric_row(metrics: dict[str, Any]) -> dict[str, Any]:
 
 
 def _worker_init() -> None:
-    """Workers leave Ctrl-C to the parent (which terminates them), so that one interrupt gives one message."""
+    """Workers leave Ctrl-C to the parent (which terminates them), so that one interrupt gives one message; SIGTERM
+    (the parent's ``Pool.terminate``, or ``timeout`` signalling the whole process group) ends a worker at once
+    (a forked worker would otherwise inherit the parent's :func:`sigterm_as_interrupt` handler)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     import logging
     logging.getLogger("absl").setLevel(logging.ERROR)
 
@@ -195,8 +203,42 @@ def execute(task: BaselineTask | tuple[RunTask, dict | None]) -> dict[str, Any]:
 # ---------------------------------------------------------------------------------------------------------------
 # Backends
 
+class BackendError(RuntimeError):
+    """A backend that cannot run as asked (Ray missing or unreachable, more processes than the memory holds): one
+    line for the user, naming the flag."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (``timeout``, ``kill``) raised in the main thread as an interrupt: the sweep stops as on Ctrl-C."""
+
+
+@contextlib.contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """While the block runs, the first SIGTERM raises :class:`Terminated` (a KeyboardInterrupt: the backends end
+    and reap their workers, finished files stay, temporaries are removed); a repeated one (``timeout`` signals the
+    process and then its group) is ignored while that cleanup runs and after it (the caller is reporting the
+    interrupt and exiting). Without a SIGTERM, the previous handler is restored at the end."""
+    fired = []
+
+    def handler(signum, frame):
+        if not fired:
+            fired.append(signum)
+            raise Terminated()
+    try:
+        prev = signal.signal(signal.SIGTERM, handler)
+    except ValueError:          # not the main thread: signals stay as they are
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_IGN if fired else prev)
+
+
 class Backend:
-    """``imap(fn, items)`` yields ``(index, fn(items[index]))`` as tasks finish; ``close()`` frees the workers."""
+    """``imap(fn, items)`` yields ``(index, fn(items[index]))`` as tasks finish; ``close()`` frees the workers (at the
+    end of a ``with`` block left by an exception, an interrupt included: ``close(terminate=True)``, no waiting for
+    the tasks still running)."""
 
     name = "backend"
     workers = 1
@@ -204,14 +246,14 @@ class Backend:
     def imap(self, fn: Callable, items: list) -> Iterator[tuple[int, Any]]:
         raise NotImplementedError
 
-    def close(self) -> None:
+    def close(self, terminate: bool = False) -> None:
         pass
 
     def __enter__(self):
         return self
 
-    def __exit__(self, *exc):
-        self.close()
+    def __exit__(self, exc_type, exc, tb):
+        self.close(terminate=exc_type is not None)
 
 
 def _indexed(arg):
@@ -220,57 +262,229 @@ def _indexed(arg):
 
 
 class LocalBackend(Backend):
-    """``jobs`` local processes (a ``multiprocessing.Pool``; ``jobs == 1``: this process). On an interrupt the pool
-    is terminated: no worker outlives the sweep."""
+    """Up to ``jobs`` local processes (a ``multiprocessing.Pool``; ``jobs == 1``: this process), never more than the
+    items of one ``imap`` (``peak_processes``: the largest pool started). On an interrupt the pool is terminated
+    and its processes joined: no worker outlives the sweep."""
 
     name = "local"
 
     def __init__(self, jobs: int | None = None):
         self.workers = max(1, jobs or os.cpu_count() or 1)
         self._pool = None
+        self._pool_size = 0
+        self.peak_processes = 0
 
     def imap(self, fn, items):
-        if self.workers == 1 or len(items) <= 1:
+        n = min(self.workers, len(items))
+        if n <= 1:
             for i, item in enumerate(items):
                 yield i, fn(item)
             return
+        if self._pool is not None and self._pool_size < n:     # more items than the pool started for: a larger one
+            self.close()
         if self._pool is None:
-            self._pool = multiprocessing.get_context().Pool(self.workers, initializer=_worker_init)
+            self._pool = multiprocessing.get_context().Pool(n, initializer=_worker_init)
+            self._pool_size = n
+            self.peak_processes = max(self.peak_processes, n)
         try:
             yield from self._pool.imap_unordered(_indexed, [(fn, i, it) for i, it in enumerate(items)])
         except BaseException:
-            self._pool.terminate()
-            self._pool.join()
-            self._pool = None
+            self.close(terminate=True)
             raise
 
-    def close(self):
+    def close(self, terminate: bool = False):
         if self._pool is not None:
-            self._pool.close()
-            self._pool.join()
-            self._pool = None
+            pool, self._pool = self._pool, None
+            if terminate:
+                pool.terminate()        # SIGTERM to each worker; join() reaps them (no zombie)
+            else:
+                pool.close()
+            pool.join()
+
+
+#: seconds a TCP connect to a cluster's head may take before ``--ray HOST:PORT`` is refused as unreachable
+RAY_CONNECT_TIMEOUT_S = 5.0
+#: seconds ``ray.init`` retries a head that accepts the connection but does not answer as Ray's GCS (Ray's own
+#: default is 20 attempts a second apart); sets RAY_gcs_server_port_wait_time_s unless the environment has it
+RAY_GCS_WAIT_S = 10
+
+
+@contextlib.contextmanager
+def _stderr_to(buf: list[str]) -> Iterator[None]:
+    """File descriptor 2 into a temporary file for the block (Ray's C++ core prints its retries there), its text
+    appended to ``buf`` at the end."""
+    import tempfile
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile(mode="w+b") as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield
+        finally:
+            sys.stderr.flush()
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            buf.append(tmp.read().decode(errors="replace"))
+
+
+def parse_ray_address(address: str) -> tuple[str, int] | None:
+    """``--ray``'s value: None for ``local`` and ``auto``, else the (host, port) of ``HOST:PORT`` or
+    ``ray://HOST:PORT``; anything else is a :class:`BackendError`."""
+    a = address.strip()
+    if a in ("local", "auto"):
+        return None
+    rest = a[len("ray://"):] if a.startswith("ray://") else a
+    host, sep, port = rest.rpartition(":")
+    host = host.strip("[]")                                  # [::1]:6379
+    if not sep or not host or "/" in rest or not port.isdigit() or not 0 < int(port) < 65536:
+        raise BackendError(f"--ray {address!r}: expected local, auto, HOST:PORT (a running cluster's head, e.g. "
+                           "10.0.0.5:6379) or ray://HOST:PORT (the Ray Client, e.g. ray://10.0.0.5:10001)")
+    return host, int(port)
+
+
+def _reachable(address: str, host: str, port: int, timeout_s: float = RAY_CONNECT_TIMEOUT_S) -> None:
+    """Before ``ray.init`` (which retries an address that does not answer for minutes, printing warnings): a TCP
+    connect to the head, then a gRPC handshake (Ray's GCS and Ray Client servers speak gRPC; skipped with
+    RAY_USE_TLS), each within ``timeout_s``."""
+    hint = (f"start the cluster's head there (`ray start --head --port={port}`), or use --ray local to run Ray on "
+            "this machine")
+    at = f"{host}:{port}"
+    try:
+        socket.create_connection((host, port), timeout=timeout_s).close()
+    except socket.gaierror as e:
+        raise BackendError(f"--ray {address}: cannot resolve the host {host!r} ({e.strerror}); expected the address "
+                           f"of a running Ray cluster's head, or use --ray local to run Ray on this machine") from None
+    except TimeoutError:
+        raise BackendError(f"--ray {address}: no answer from {at} within {timeout_s:g} s; {hint}") from None
+    except OSError as e:
+        raise BackendError(f"--ray {address}: nothing accepts connections at {at} ({e.strerror or e}); "
+                           f"{hint}") from None
+    if os.environ.get("RAY_USE_TLS", "0").lower() in ("1", "true"):
+        return
+    try:
+        import grpc         # a dependency of Ray
+    except ImportError:
+        return
+    channel = grpc.insecure_channel(at)
+    try:
+        grpc.channel_ready_future(channel).result(timeout=timeout_s)
+    except grpc.FutureTimeoutError:
+        raise BackendError(f"--ray {address}: {at} accepts connections but does not answer as Ray (gRPC) within "
+                           f"{timeout_s:g} s; expected the port of a Ray cluster's head (`ray start --head` prints "
+                           "it), or use --ray local") from None
+    finally:
+        channel.close()
+
+
+def _ray_host_port(address: str) -> tuple[str, int] | None:
+    """The (host, port) ``ray.init`` will connect to for ``address`` (None: ``local``): Ray's own resolution (``auto``:
+    RAY_ADDRESS or the cluster ``ray start`` made here; ``localhost``: this node's IP); a :class:`BackendError`
+    for ``auto`` without a cluster."""
+    hostport = parse_ray_address(address)
+    if address == "local" or address.startswith("ray://"):
+        return hostport
+    try:
+        from ray._private.services import canonicalize_bootstrap_address
+        resolved = canonicalize_bootstrap_address(address)
+    except ConnectionError:
+        raise BackendError("--ray auto: no Ray cluster is running on this machine; start one with "
+                           "`ray start --head` (docs/sweeps.md, Ray), or use --ray local to run Ray in this "
+                           "process") from None
+    except Exception:           # Ray's internals moved, or a host that does not resolve: checked below as given
+        resolved = None
+    if resolved:
+        with contextlib.suppress(BackendError):
+            hostport = parse_ray_address(resolved)
+    return hostport
+
+
+def connect_ray(address: str, jobs: int | None = None) -> bool:
+    """``ray.init`` for ``--ray address``, or a :class:`BackendError` of one line: Ray not installed, no cluster
+    running (``auto``), an address that does not answer (checked first by :func:`_reachable`, within
+    RAY_CONNECT_TIMEOUT_S), a head that does not let Ray join (within RAY_GCS_WAIT_S; what Ray prints meanwhile is
+    held back). ``local`` starts Ray here with ``num_cpus = jobs`` (default all cores). Returns whether this call
+    initialised Ray (False: it already was). A SIGTERM handler of ours survives ``ray.init`` (which installs its
+    own)."""
+    try:
+        import ray
+    except ImportError:
+        raise BackendError(f"--ray {address}: Ray is not installed; pip install 'ptz-twin[ray]'") from None
+    if ray.is_initialized():
+        return False
+    hostport = _ray_host_port(address)
+    if hostport is not None:
+        try:
+            _reachable(address, *hostport)
+        except BackendError as e:
+            if address != "auto":
+                raise
+            why = str(e).split(": ", 1)[1].split("; ")[0]     # a cluster `ray start` made here and that is gone
+            raise BackendError(f"--ray auto: no Ray cluster answers on this machine (the last one `ray start` "
+                               f"made: {why}); start one with `ray start --head` (docs/sweeps.md, Ray), or use "
+                               "--ray local to run Ray in this process") from None
+    prev = signal.getsignal(signal.SIGTERM)
+    wait_key = "RAY_gcs_server_port_wait_time_s"
+    set_wait = address != "local" and wait_key not in os.environ
+    printed: list[str] = []
+    try:
+        if set_wait:
+            os.environ[wait_key] = str(RAY_GCS_WAIT_S)
+        with _stderr_to(printed):
+            if address == "local":  # the workers inherit this process' environment (PYTHONPATH, MUJOCO_GL)
+                ray.init(num_cpus=jobs or os.cpu_count() or 1, include_dashboard=False, log_to_driver=False,
+                         configure_logging=False)
+            else:
+                ray.init(address=address, log_to_driver=False, configure_logging=False)
+    except Exception as e:          # what Ray printed while it retried is replaced by this one line
+        with contextlib.suppress(Exception):
+            ray.shutdown()
+        first = (str(e).strip().splitlines() or [type(e).__name__])[0]
+        if address == "local":
+            raise BackendError(f"--ray local: Ray did not start in this process: {first}; run without --ray "
+                               "(local processes) or see Ray's logs under /tmp/ray") from None
+        raise BackendError(f"--ray {address}: could not join a Ray cluster: {first}; expected the address of a "
+                           "running cluster's head (`ray start --head` there), or use --ray local") from None
+    else:
+        sys.stderr.write("".join(printed))      # connected: whatever Ray said is shown
+    finally:
+        if set_wait:
+            os.environ.pop(wait_key, None)
+        if callable(prev):
+            with contextlib.suppress(ValueError):
+                signal.signal(signal.SIGTERM, prev)
+    return True
+
+
+@contextlib.contextmanager
+def ray_connection(address: str | None, jobs: int | None = None) -> Iterator[None]:
+    """Ray connected (:func:`connect_ray`) for the block, shut down at its end if connected here; None: no Ray.
+    A :class:`RayBackend` made inside uses this connection."""
+    if address is None:
+        yield
+        return
+    started = connect_ray(address, jobs)
+    try:
+        yield
+    finally:
+        if started:
+            import ray
+            if ray.is_initialized():
+                ray.shutdown()
 
 
 class RayBackend(Backend):
     """Ray tasks (one CPU each). ``address == "local"``: a Ray instance started here with ``num_cpus = jobs``
     (default: all cores) and shut down at the end; otherwise ``ray.init(address=...)`` joins a running cluster
-    ("auto": the one on this machine, ``ray start --head``)."""
+    ("auto": the one on this machine, ``ray start --head``). Ray already initialised (:func:`ray_connection`):
+    that connection, left open."""
 
     name = "ray"
 
     def __init__(self, address: str, jobs: int | None = None):
-        try:
-            import ray
-        except ImportError:
-            raise RuntimeError("--ray needs Ray: pip install 'ptz-twin[ray]'") from None
+        self._started = connect_ray(address, jobs)
+        import ray
         self._ray = ray
-        self._started = not ray.is_initialized()
-        if self._started:
-            if address == "local":      # the workers inherit this process' environment (PYTHONPATH, MUJOCO_GL)
-                ray.init(num_cpus=jobs or os.cpu_count() or 1, include_dashboard=False, log_to_driver=False,
-                         configure_logging=False)
-            else:
-                ray.init(address=address, log_to_driver=False, configure_logging=False)
         self.workers = int(ray.cluster_resources().get("CPU", 1))
 
     def imap(self, fn, items):
@@ -286,7 +500,7 @@ class RayBackend(Backend):
                 ray.cancel(ref, force=True)
             raise
 
-    def close(self):
+    def close(self, terminate: bool = False):
         if self._started and self._ray.is_initialized():
             self._ray.shutdown()
             self._started = False
@@ -294,6 +508,46 @@ class RayBackend(Backend):
 
 def make_backend(jobs: int | None = None, ray: str | None = None) -> Backend:
     return RayBackend(ray, jobs) if ray else LocalBackend(jobs)
+
+
+def plan_workers(jobs: int | None, ray: str | None, runs: int, duration_s: float, out: Path | str) -> int:
+    """The workers for ``runs`` runs still to do, at most ``duration_s`` long each: ``--jobs`` (default all cores)
+    capped at ``runs`` (as ``ptz-twin run --seeds`` caps it at the seeds). Processes on this machine (local ones,
+    ``--ray local``) are refused with a :class:`BackendError` when they cannot fit in the available memory, by the
+    estimate ``ptz-twin run --seeds --jobs`` uses (twin/loop/recorder.py ``memory_check``, metrics only: no
+    recording). A cluster (``--ray auto`` / an address) sizes itself: ``ray start --num-cpus`` on each node."""
+    workers = max(1, min(jobs or os.cpu_count() or 1, runs))
+    if runs < 1 or ray not in (None, "local"):
+        return workers
+    import psutil
+    from twin.loop.recorder import PEAK_MARGIN, _disk_free_bytes, disk_bytes, memory_check, peak_memory_bytes
+    avail = float(psutil.virtual_memory().available)
+
+    def fits(n: int) -> bool:
+        return memory_check(duration_s, rrd=False, processes=n, available_bytes=avail, out_dir=out) is None
+    if fits(workers):
+        return workers
+    lo, hi = 0, workers                 # the largest count that fits, by bisection (the need grows with the count)
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (mid, hi) if fits(mid) else (lo, mid)
+    flag = f"--jobs {jobs}" if jobs else f"--jobs (default: all {os.cpu_count() or 1} cores)"
+    runs_at_once = f"{workers} runs of {duration_s:g} s at once" if workers > 1 else f"one run of {duration_s:g} s"
+    need = PEAK_MARGIN * peak_memory_bytes(duration_s, False, workers)
+    if need > avail:
+        what = (f"{runs_at_once} {'need' if workers > 1 else 'needs'} about {need / 1e9:.1f} GB of memory but "
+                f"{avail / 1e9:.1f} GB is available")
+        one = f"one run of {duration_s:g} s needs about {PEAK_MARGIN * peak_memory_bytes(duration_s, False) / 1e9:.1f} GB"
+    else:                               # a streamed run's memory fits; its temporary files do not
+        free = _disk_free_bytes(out)
+        what = (f"{runs_at_once} {'write' if workers > 1 else 'writes'} about "
+                f"{PEAK_MARGIN * disk_bytes(duration_s, False, workers) / 1e9:.1f} GB of temporary files but "
+                f"{free / 1e9:.1f} GB of disk is free")
+        one = f"one run of {duration_s:g} s writes about {PEAK_MARGIN * disk_bytes(duration_s, False) / 1e9:.1f} GB"
+    if lo >= 1:
+        raise BackendError(f"{flag}: {what}; at most {lo} fit: use --jobs {lo} or fewer")
+    raise BackendError(f"{flag}: {what}" + (f", and {one}" if workers > 1 else "")
+                       + ": expected a shorter duration_s in the spec")
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -330,6 +584,21 @@ def _read_json(path: Path) -> dict | None:
         return None
 
 
+def _finished_rows(tasks: list[RunTask], runs_dir: Path) -> dict[str, dict]:
+    rows: dict[str, dict] = {}
+    for t in tasks:
+        r = _read_json(runs_dir / f"{t.run_id}.json")
+        if r is not None and r.get("run_id") == t.run_id:
+            rows[t.run_id] = r
+    return rows
+
+
+def pending_tasks(tasks: list[RunTask], out: Path, rows: dict[str, dict] | None = None) -> list[RunTask]:
+    """The tasks whose ``runs/<run_id>.json`` in ``out`` is missing (or not theirs), each once; reads only."""
+    rows = _finished_rows(tasks, Path(out) / "runs") if rows is None else rows
+    return list({t.run_id: t for t in tasks if t.run_id not in rows}.values())
+
+
 @dataclass
 class SweepProgress:
     """What :func:`execute_tasks` did: rows of every task (in task order), how many ran now, how many were on disk."""
@@ -349,13 +618,8 @@ def execute_tasks(tasks: list[RunTask], out: Path, backend: Backend, *, progress
     runs_dir.mkdir(parents=True, exist_ok=True)
     base_dir.mkdir(parents=True, exist_ok=True)
     clean_temporaries(out)
-    rows: dict[str, dict] = {}
-    for t in tasks:
-        r = _read_json(runs_dir / f"{t.run_id}.json")
-        if r is not None and r.get("run_id") == t.run_id:
-            rows[t.run_id] = r
-    todo = [t for t in tasks if t.run_id not in rows]
-    todo = list({t.run_id: t for t in todo}.values())           # a task listed twice runs once
+    rows = _finished_rows(tasks, runs_dir)
+    todo = pending_tasks(tasks, out, rows)
     baselines: dict[str, dict | None] = {}
     need: dict[str, BaselineTask] = {}
     for t in todo:
@@ -396,14 +660,20 @@ def execute_tasks(tasks: list[RunTask], out: Path, backend: Backend, *, progress
 def run_sweep(spec, out: str | Path, *, jobs: int | None = None, ray: str | None = None, progress: bool = True,
               plots: bool = True) -> tuple[SweepProgress, dict[str, Path]]:
     """A :class:`~twin.sweep.spec.SweepSpec` into ``out``: the missing runs, then the tables rebuilt from all of
-    the spec's run files (a second call with the same spec and folder runs nothing and rebuilds the tables)."""
+    the spec's run files (a second call with the same spec and folder runs nothing and rebuilds the tables).
+
+    Before anything is written: the workers planned (:func:`plan_workers`: at most one per missing run, refused
+    when they cannot fit in memory) and the backend started (Ray connected); a :class:`BackendError` leaves
+    ``out`` as it was."""
     from twin.sweep.tables import write_all
     out = Path(out)
     tasks = make_tasks(spec.scenarios, spec.controllers, spec.configurations(), spec.seeds, spec.duration_s,
                        spec.varied)
-    out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out / "spec.toml", Path(spec.path).read_text())
-    with make_backend(jobs, ray) as backend:
+    todo = pending_tasks(tasks, out)
+    workers = plan_workers(jobs, ray, len(todo), max((t.duration_s for t in todo), default=0.0), out)
+    with make_backend(workers, ray) as backend:
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(out / "spec.toml", Path(spec.path).read_text())
         report = execute_tasks(tasks, out, backend, progress=progress, desc=Path(spec.path).stem)
     title = f"Sweep {Path(spec.path).name}" + (f": {spec.description}" if spec.description else "")
     return report, write_all(out, report.rows, spec.metrics, title, plots=plots)
