@@ -116,6 +116,16 @@ def test_a_huge_jobs_starts_one_process_per_run_still_to_do(tmp_path, pools, cap
     assert "(1 run now, 2 from before" in capsys.readouterr().out
 
 
+def test_the_local_backend_starts_no_more_processes_than_items(pools):
+    """Its own cap (for callers of make_backend that did not plan): a pool per the items, larger when needed."""
+    with runner.LocalBackend(100000) as b:
+        assert sorted(b.imap(abs, [-1, -2, -3])) == [(0, 1), (1, 2), (2, 3)]
+        assert sorted(b.imap(abs, [-4, -5])) == [(0, 4), (1, 5)]            # the pool of 3 serves 2 items
+        assert sorted(b.imap(abs, [-1, -2, -3, -4, -5])) == [(i, i + 1) for i in range(5)]
+        assert sorted(b.imap(abs, [-7])) == [(0, 7)]                         # one item: in this process
+    assert pools == [3, 5] and b.peak_processes == 5
+
+
 def test_plan_workers_caps_at_the_runs_and_leaves_a_cluster_alone(tmp_path):
     assert runner.plan_workers(100000, None, 6, 1.0, tmp_path) == 6
     assert runner.plan_workers(100000, "local", 6, 1.0, tmp_path) == 6
@@ -199,7 +209,7 @@ def _env() -> dict[str, str]:
     return env
 
 
-def _cli(args: list[str], timeout: float = 120) -> subprocess.CompletedProcess:
+def _cli(args: list[str], timeout: float = 60) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "twin.cli", *args], env=_env(), capture_output=True, text=True,
                           timeout=timeout)
 
@@ -245,11 +255,16 @@ def _free_port() -> int:
 def test_a_ray_address_that_does_not_answer_is_refused_in_seconds_and_nothing_written(tmp_path):
     pytest.importorskip("ray")
     spec = _spec(tmp_path, SWEEP)
+    grpc = pytest.importorskip("grpc")
     silent = socket.socket()                  # accepts TCP connections (the kernel's backlog), never answers
     silent.bind(("0.0.0.0", 0))
     silent.listen(8)
+    server = grpc.server(__import__("concurrent.futures").futures.ThreadPoolExecutor(1))   # gRPC, but not Ray
+    other = server.add_insecure_port("0.0.0.0:0")
+    server.start()
     cases = [(f"127.0.0.1:{_free_port()}", "nothing accepts connections"),
              (f"127.0.0.1:{silent.getsockname()[1]}", "does not answer as Ray"),
+             (f"127.0.0.1:{other}", "could not join a Ray cluster"),     # Ray's own retries: held back, bounded
              ("bogus.invalid:1", "")]
     try:
         for address, needle in cases:
@@ -264,6 +279,7 @@ def test_a_ray_address_that_does_not_answer_is_refused_in_seconds_and_nothing_wr
             assert not out.exists()
     finally:
         silent.close()
+        server.stop(0)
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -360,3 +376,17 @@ def test_an_interrupted_tune_keeps_its_runs_and_the_printed_command_keeps_trials
     assert r.returncode == 0, r.stderr
     assert "3 trials" in r.stdout, r.stdout
     assert len((out / "trials.csv").read_text().strip().splitlines()) == 1 + 3
+
+
+def test_sigterm_stops_a_ray_local_sweep_too(tmp_path):
+    """``ray.init`` installs a SIGTERM handler of its own (sys.exit(15)); the sweep's survives it."""
+    pytest.importorskip("ray")
+    spec = _spec(tmp_path, LONG)
+    out = tmp_path / "out"
+    p = _start(["sweep", spec.name, "--ray", "local", "--jobs", "2", "--out", "out", "--quiet"], tmp_path)
+    _wait_for_a_run_file(p, out)
+    p.terminate()
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 143, err
+    assert "interrupted (SIGTERM)" in err and "--ray local --out out" in err and "Traceback" not in err, err
+    assert not list(out.rglob("*.tmp")) and not (out / "results.parquet").exists()

@@ -491,14 +491,12 @@ class RayBackend(Backend):
         ray = self._ray
         remote = ray.remote(num_cpus=1, max_retries=0)(_indexed)
         pending = [remote.remote((fn, i, it)) for i, it in enumerate(items)]
-        try:
-            while pending:
-                done, pending = ray.wait(pending, num_returns=1)
-                yield ray.get(done[0])
-        except BaseException:
-            for ref in pending:
-                ray.cancel(ref, force=True)
-            raise
+        # no ray.cancel on an interrupt: cancelling tasks that are finishing meanwhile aborts this process inside
+        # Ray's core worker (ray 2.61, "Tried to complete task that was not pending"); ray.shutdown (close) ends
+        # this driver's job, and Ray ends the job's tasks with it
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            yield ray.get(done[0])
 
     def close(self, terminate: bool = False):
         if self._started and self._ray.is_initialized():
