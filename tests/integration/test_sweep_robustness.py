@@ -126,6 +126,19 @@ def test_the_local_backend_starts_no_more_processes_than_items(pools):
     assert pools == [3, 5] and b.peak_processes == 5
 
 
+def test_an_interrupt_between_results_ends_the_workers_without_waiting_for_their_tasks(pools):
+    """An exception in the consumer (e.g. while a result is written) leaves the ``with`` block: the pool is
+    terminated, not closed (which would let the queued tasks, here 3 x 5 s on 2 processes, run to the end)."""
+    t0 = time.monotonic()
+    with pytest.raises(KeyboardInterrupt):
+        with runner.LocalBackend(2) as b:
+            results = b.imap(time.sleep, [0.0, 5.0, 5.0, 5.0])   # held: not closed when the exception leaves
+            next(results)
+            raise KeyboardInterrupt
+    assert time.monotonic() - t0 < 4.0 and pools == [2]
+    del results
+
+
 def test_plan_workers_caps_at_the_runs_and_leaves_a_cluster_alone(tmp_path):
     assert runner.plan_workers(100000, None, 6, 1.0, tmp_path) == 6
     assert runner.plan_workers(100000, "local", 6, 1.0, tmp_path) == 6
@@ -275,7 +288,9 @@ def test_a_ray_address_that_does_not_answer_is_refused_in_seconds_and_nothing_wr
             assert p.returncode == 2, (address, p.stderr)
             line = _error_line(p.stderr)
             assert f"--ray {address}:" in line and needle in line, line
-            assert took < 40, (address, took)          # Ray alone retried such an address for minutes
+            # Ray alone retried such addresses for minutes; with the pre-checks (5 s each) and Ray's join bounded to
+            # 10 s (its default: 20 attempts a second apart) each is refused within 20 s, start-up included
+            assert took < 20, (address, took)
             assert not out.exists()
     finally:
         silent.close()
@@ -301,10 +316,55 @@ def test_the_resume_command_has_every_flag_and_quotes_paths(tmp_path, capsys):
         "ptz-twin", "sweep", "s.toml", "--ray", "local", "--out", str(out), "--quiet"]
 
 
-def _start(args: list[str], cwd: Path) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "twin.cli", *args], cwd=cwd, env=_env(), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+def test_sigterm_raises_once_and_a_repeat_during_the_cleanup_is_ignored():
+    seen: list[int] = []
+
+    def before(signum, frame):                # the handler in place before (records instead of ending pytest)
+        seen.append(signum)
+    saved = signal.signal(signal.SIGTERM, before)
+    cleaned = False
+    try:
+        with pytest.raises(runner.Terminated):
+            with runner.sigterm_as_interrupt():
+                try:
+                    os.kill(os.getpid(), signal.SIGTERM)
+                    time.sleep(5)                              # interrupted by the handler
+                    pytest.fail("SIGTERM did not interrupt")
+                finally:                                       # the cleanup: a second SIGTERM must not interrupt it
+                    os.kill(os.getpid(), signal.SIGTERM)
+                    time.sleep(0.05)
+                    cleaned = True
+        assert cleaned
+        os.kill(os.getpid(), signal.SIGTERM)                   # after: ignored while the CLI reports and exits
+        time.sleep(0.05)
+        assert seen == []
+        signal.signal(signal.SIGTERM, before)
+        with runner.sigterm_as_interrupt():                    # no SIGTERM: the handler before is back at the end
+            pass
+        assert signal.getsignal(signal.SIGTERM) is before
+    finally:
+        signal.signal(signal.SIGTERM, saved)
+
+
+@pytest.fixture
+def start():
+    """Start the CLI in a process group of its own; at the end of the test the group is killed if still there
+    (a failing test leaves no sweep running)."""
+    started: list[subprocess.Popen] = []
+
+    def run(args: list[str], cwd: Path) -> subprocess.Popen:
+        p = subprocess.Popen([sys.executable, "-m", "twin.cli", *args], cwd=cwd, env=_env(), stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True, start_new_session=True,
+                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+        started.append(p)
+        return p
+    yield run
+    for p in started:
+        try:
+            os.killpg(p.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        p.wait()
 
 
 def _wait_for_a_run_file(p: subprocess.Popen, out: Path) -> None:
@@ -331,15 +391,17 @@ def _resume(err: str, cwd: Path) -> subprocess.CompletedProcess:
                           text=True, timeout=300)
 
 
-def test_sigterm_to_the_process_group_stops_a_sweep_as_ctrl_c_does_with_status_143(tmp_path):
-    """As ``timeout 20 ptz-twin sweep ...`` sends it: SIGTERM to the process and its group (the workers too)."""
+def test_sigterm_to_the_process_group_stops_a_sweep_as_ctrl_c_does_with_status_143(tmp_path, start):
+    """As ``timeout 20 ptz-twin sweep ...`` sends it: SIGTERM to the process, then to its group (the workers too, and
+    the process a second time)."""
     import psutil
     spec = _spec(tmp_path, LONG)
     out = tmp_path / "out"
-    p = _start(["sweep", spec.name, "--jobs", "2", "--out", "out", "--quiet"], tmp_path)
+    p = start(["sweep", spec.name, "--jobs", "2", "--out", "out", "--quiet"], tmp_path)
     _wait_for_a_run_file(p, out)
     children = psutil.Process(p.pid).children(recursive=True)
     assert children, "no worker process"
+    os.kill(p.pid, signal.SIGTERM)            # what coreutils' timeout does: the command, then its group
     os.killpg(p.pid, signal.SIGTERM)
     stdout, err = p.communicate(timeout=60)
     assert p.returncode == 143, err
@@ -358,11 +420,11 @@ def test_sigterm_to_the_process_group_stops_a_sweep_as_ctrl_c_does_with_status_1
 
 
 @pytest.mark.parametrize("sig, status", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
-def test_an_interrupted_tune_keeps_its_runs_and_the_printed_command_keeps_trials(tmp_path, sig, status):
+def test_an_interrupted_tune_keeps_its_runs_and_the_printed_command_keeps_trials(tmp_path, start, sig, status):
     import psutil
     spec = _spec(tmp_path, TUNE, "tune.toml")
     out = tmp_path / "out"
-    p = _start(["tune", spec.name, "--jobs", "2", "--out", "out", "--trials", "3", "--quiet"], tmp_path)
+    p = start(["tune", spec.name, "--jobs", "2", "--out", "out", "--trials", "3", "--quiet"], tmp_path)
     _wait_for_a_run_file(p, out)
     children = psutil.Process(p.pid).children(recursive=True)
     p.send_signal(sig)                       # the main process alone (kill PID)
@@ -378,12 +440,12 @@ def test_an_interrupted_tune_keeps_its_runs_and_the_printed_command_keeps_trials
     assert len((out / "trials.csv").read_text().strip().splitlines()) == 1 + 3
 
 
-def test_sigterm_stops_a_ray_local_sweep_too(tmp_path):
+def test_sigterm_stops_a_ray_local_sweep_too(tmp_path, start):
     """``ray.init`` installs a SIGTERM handler of its own (sys.exit(15)); the sweep's survives it."""
     pytest.importorskip("ray")
     spec = _spec(tmp_path, LONG)
     out = tmp_path / "out"
-    p = _start(["sweep", spec.name, "--ray", "local", "--jobs", "2", "--out", "out", "--quiet"], tmp_path)
+    p = start(["sweep", spec.name, "--ray", "local", "--jobs", "2", "--out", "out", "--quiet"], tmp_path)
     _wait_for_a_run_file(p, out)
     p.terminate()
     _, err = p.communicate(timeout=120)
