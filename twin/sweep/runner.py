@@ -535,7 +535,8 @@ def plan_workers(jobs: int | None, ray: str | None, runs: int, duration_s: float
     if need > avail:
         what = (f"{runs_at_once} {'need' if workers > 1 else 'needs'} about {need / 1e9:.1f} GB of memory but "
                 f"{avail / 1e9:.1f} GB is available")
-        one = f"one run of {duration_s:g} s needs about {PEAK_MARGIN * peak_memory_bytes(duration_s, False) / 1e9:.1f} GB"
+        one_gb = PEAK_MARGIN * peak_memory_bytes(duration_s, False) / 1e9
+        one = f"one run of {duration_s:g} s needs about {one_gb:.1f} GB"
     else:                               # a streamed run's memory fits; its temporary files do not
         free = _disk_free_bytes(out)
         what = (f"{runs_at_once} {'write' if workers > 1 else 'writes'} about "
