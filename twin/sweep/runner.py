@@ -25,7 +25,6 @@ import math
 import multiprocessing
 import os
 import signal
-import socket
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -347,6 +346,7 @@ def _reachable(address: str, host: str, port: int, timeout_s: float = RAY_CONNEC
     """Before ``ray.init`` (which retries an address that does not answer for minutes, printing warnings): a TCP
     connect to the head, then a gRPC handshake (Ray's GCS and Ray Client servers speak gRPC; skipped with
     RAY_USE_TLS), each within ``timeout_s``."""
+    import socket
     hint = (f"start the cluster's head there (`ray start --head --port={port}`), or use --ray local to run Ray on "
             "this machine")
     at = f"{host}:{port}"
