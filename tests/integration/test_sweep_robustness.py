@@ -32,20 +32,20 @@ from twin.cli import _interrupted, main
 
 pytestmark = pytest.mark.integration
 
-SHAKER = """description = "test: the shaker after a short still start"
+SHAKER = """description = "test: the shaker, fading in at once"
 duration_s = 6.0
 seed = 0
 [base]
 kind = "shaker"
-start_still_s = 2.5
-fade_in_s = 1.0
+start_still_s = 0.0
+fade_in_s = 0.2
 """
-#: 3 hold baselines and 3 runs of 1 s
+#: 3 hold baselines and 3 runs of 2 s (a statistics window of 1.3 s: the sweep's minimum is 1 s)
 SWEEP = """description = "robustness"
 scenarios = ["t-shaker.toml"]
 controllers = ["thesis"]
 seeds = [0, 1, 2]
-duration_s = 1.0
+duration_s = 2.0
 """
 #: 8 hold baselines and 16 runs of 10 s: long enough to be stopped after its first run file
 LONG = """description = "robustness: long enough to interrupt"
@@ -184,10 +184,10 @@ def _small_memory(monkeypatch, duration_s: float, runs_that_fit: float) -> None:
 def test_jobs_that_cannot_fit_in_memory_are_one_line_and_nothing_written(tmp_path, monkeypatch, capsys, pools):
     spec = _spec(tmp_path, SWEEP)
     out = tmp_path / "out"
-    _small_memory(monkeypatch, 1.0, 2.5)      # room for 2 processes
+    _small_memory(monkeypatch, 2.0, 2.5)      # room for 2 processes
     assert main(["sweep", str(spec), "--jobs", "100000", "--out", str(out), "--quiet"]) == 2
     line = _error_line(capsys.readouterr().err)
-    assert "--jobs 100000: 3 runs of 1 s at once need about" in line and "use --jobs 2 or fewer" in line, line
+    assert "--jobs 100000: 3 runs of 2 s at once need about" in line and "use --jobs 2 or fewer" in line, line
     assert not out.exists() and pools == []
     monkeypatch.setattr(os, "cpu_count", lambda: 3)
     assert main(["sweep", str(spec), "--out", str(out), "--quiet"]) == 2          # the default: all (3) cores
@@ -195,11 +195,11 @@ def test_jobs_that_cannot_fit_in_memory_are_one_line_and_nothing_written(tmp_pat
     assert not out.exists()
     assert main(["sweep", str(spec), "--jobs", "2", "--out", str(out), "--quiet"]) == 0   # what it said fits
     assert pools == [2]
-    _small_memory(monkeypatch, 1.0, 0.5)      # not even one
+    _small_memory(monkeypatch, 2.0, 0.5)      # not even one
     (out / "runs").rename(tmp_path / "runs-before")
     assert main(["sweep", str(spec), "--jobs", "1", "--out", str(out), "--quiet"]) == 2
     line = _error_line(capsys.readouterr().err)
-    assert line.startswith("ptz-twin: error: --jobs 1: one run of 1 s needs about") and "shorter duration_s" in line
+    assert line.startswith("ptz-twin: error: --jobs 1: one run of 2 s needs about") and "shorter duration_s" in line
     assert not (out / "runs").exists()
 
 
