@@ -628,7 +628,9 @@ def cmd_sweep(a: argparse.Namespace) -> int:
           f"{report.baselines_ran} hold baselines)  ->  {out}/")
     table = paths["summary"].read_text().split("## Configurations")[0]
     print("\n".join("  " + line for line in table.splitlines() if line.startswith("|")))
-    print(f"results: {paths['results']}  aggregate: {paths['aggregate']}  plots: {out / 'plots'}/")
+    plots = sorted((out / "plots").glob("*.png")) if (out / "plots").is_dir() else []
+    print(f"results: {paths['results']}  aggregate: {paths['aggregate']}  "
+          + (f"plots: {out / 'plots'}/ ({len(plots)})" if plots else "plots: none (no metric with values)"))
     return 0
 
 
