@@ -38,6 +38,7 @@ import numpy as np
 from controllers.estimation.fusion import (ACCEL_NOISE_DENSITY_M_S2_SQRT_HZ,  # noqa: F401 (re-exported)
                                 GYRO_NOISE_DENSITY_RAD_S_SQRT_HZ, STANDARD_GRAVITY_M_S2, ComplementaryFilter,
                                 ComplementarySettings, KalmanSettings, RollPitchKalman, _check_positive)
+from controllers.core.compiled import compiled_or_none
 from controllers.core.interface import ImuChunk
 from controllers.core.rotations import COS_PITCH_MIN, clamp_cos_pitch
 from controllers.core.validation import bad
@@ -468,17 +469,4 @@ def _complementary_loop(ok, t, g, a, state, tau_s, max_gap_s, bx, by, bz):
     return taken
 
 
-def _compiled_complementary():
-    """numba's compilation of :func:`_complementary_loop` when numba is installed (a camera build without it runs
-    the per-sample Python), else None; PTZ_TWIN_KERNEL=python selects the Python path too."""
-    import os
-    if os.environ.get("PTZ_TWIN_KERNEL", "numba") == "python":
-        return None
-    try:
-        from numba import njit
-    except ImportError:                           # pragma: no cover - numba is a dependency of the project
-        return None
-    return njit(cache=True)(_complementary_loop)
-
-
-_COMPLEMENTARY_LOOP = _compiled_complementary()
+_COMPLEMENTARY_LOOP = compiled_or_none(_complementary_loop)   # numba when installed (controllers/core/compiled.py)

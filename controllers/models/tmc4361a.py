@@ -27,6 +27,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.optimize import brentq
 
+from controllers.core.compiled import compiled_or_none
 from controllers.core.validation import positive
 
 
@@ -410,20 +411,7 @@ def _eval_ahead_loop(starts, coef, tl, dt, x0, x, v, a):
     return t
 
 
-def _compiled_eval_ahead():
-    """numba's compilation of :func:`_eval_ahead_loop` when numba is installed (the twin's dependency; a camera
-    build without it runs the numpy path), else None. PTZ_TWIN_KERNEL=python selects the numpy path too."""
-    import os
-    if os.environ.get("PTZ_TWIN_KERNEL", "numba") == "python":
-        return None
-    try:
-        from numba import njit
-    except ImportError:                           # pragma: no cover - numba is a dependency of the project
-        return None
-    return njit(cache=True)(_eval_ahead_loop)
-
-
-_eval_ahead = _compiled_eval_ahead()
+_eval_ahead = compiled_or_none(_eval_ahead_loop)   # numba when installed (controllers/core/compiled.py)
 
 
 class _RampFollower:
