@@ -343,6 +343,10 @@ class LocalBackend(Backend):
         if self._pool is not None and self._pool_size < n:     # more items than the pool started for: a larger one
             self.close()
         if self._pool is None:
+            # the provenance's commit (twin.run.git_commit, cached) found here, before the fork: the workers inherit
+            # it and start no `git` of their own, which a SIGTERM to a worker would leave an orphan zombie
+            import twin.run
+            twin.run.git_commit()
             self._pool = multiprocessing.get_context().Pool(n, initializer=_worker_init)
             self._pool_size = n
             self.peak_processes = max(self.peak_processes, n)
