@@ -13,6 +13,7 @@ a bad address, SIGTERM (``timeout``), and the resume command after an interrupt.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import multiprocessing
 import os
@@ -137,6 +138,36 @@ def test_an_interrupt_between_results_ends_the_workers_without_waiting_for_their
             raise KeyboardInterrupt
     assert time.monotonic() - t0 < 4.0 and pools == [2]
     del results
+
+
+WORKERS_SIGNALLED = """
+import os, signal, time
+import psutil
+from twin.sweep.runner import LocalBackend
+b = LocalBackend(2)
+results = b.imap(time.sleep, [0.0, 3.0])
+next(results)               # the 0 s task's worker now waits for the next task, holding the task queue's read lock
+time.sleep(0.5)
+for c in psutil.Process().children():
+    os.kill(c.pid, signal.SIGTERM)          # as `timeout` signals the whole group
+time.sleep(0.3)
+b.close(terminate=True)
+print("closed", flush=True)
+"""
+
+
+def test_workers_signalled_from_outside_do_not_hang_the_pool_s_termination():
+    """A worker killed by SIGTERM's default action while it waits for a task keeps the queue's lock, and
+    Pool.terminate waits for that lock for ever; the workers' own SIGTERM handler exits through the lock."""
+    p = subprocess.Popen([sys.executable, "-c", WORKERS_SIGNALLED], env=_env(), stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        out, err = p.communicate(timeout=30)
+    finally:                                  # a hung pool's workers (and respawns) go with their group
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(p.pid, signal.SIGKILL)
+        p.wait()
+    assert p.returncode == 0 and out.strip() == "closed", err
 
 
 def test_plan_workers_caps_at_the_runs_and_leaves_a_cluster_alone(tmp_path):
@@ -381,7 +412,7 @@ def _assert_reaped(children) -> None:
             status = c.status()
         except psutil.NoSuchProcess:
             continue
-        assert not c.is_running(), f"worker {c.pid} outlived the sweep ({status})"
+        assert not c.is_running(), f"worker {c.pid} outlived the sweep ({status}, {c.name()}, parent {c.ppid()})"
 
 
 def _resume(err: str, cwd: Path) -> subprocess.CompletedProcess:

@@ -192,12 +192,31 @@ def metric_row(metrics: dict[str, Any], names: Iterable[str] = ()) -> dict[str, 
     return out
 
 
+def _worker_exit(signum, frame):
+    """A worker's SIGTERM: SystemExit once; a repeat (``timeout`` signals the group, then the parent's
+    ``Pool.terminate`` signals each worker) is ignored, so that it does not interrupt the cleanup on the way out."""
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    raise SystemExit(128 + signum)
+
+
 def _worker_init() -> None:
-    """Workers leave Ctrl-C to the parent (which terminates them), so that one interrupt gives one message; SIGTERM
-    (the parent's ``Pool.terminate``, or ``timeout`` signalling the whole process group) ends a worker at once
-    (a forked worker would otherwise inherit the parent's :func:`sigterm_as_interrupt` handler)."""
+    """Workers leave Ctrl-C to the parent (which terminates them), so that one interrupt gives one message. SIGTERM
+    (the parent's ``Pool.terminate``, or ``timeout`` signalling the whole process group) ends a worker by SystemExit
+    rather than the kernel's default: the locks of the pool's queues are released on the way out (a worker killed
+    while it waits for a task holds the queue's lock, and ``Pool.terminate`` then waits for it forever) and a child
+    process of its own (``git`` for the provenance) is reaped. (A forked worker would otherwise also inherit the
+    parent's :func:`sigterm_as_interrupt` handler.)"""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, _worker_exit)
+    # the provenance's `git` (twin/run.py git_commit, cached per process) run now with SIGTERM held back: a
+    # SIGTERM while Python starts a child process can leave that child unreaped (the sweep's first results, when
+    # an interrupt is likely, would otherwise start it)
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
+    try:
+        from twin.run import git_commit
+        git_commit()
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM})
     import logging
     logging.getLogger("absl").setLevel(logging.ERROR)
 
