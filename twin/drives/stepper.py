@@ -107,19 +107,19 @@ class AxisDrive:
         xs, vs, _ = self._sample_plan(step_index, n)
         return self._rotor_x(xs[:n]), vs[:n] * self.ratio
 
-    def plan_ticks(self, step_index: int, n: int, n_ticks: int, sent_steps: np.ndarray
-                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def plan_ticks(self, step_index: int, n: int,
+                   n_ticks: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`plan` for ``n_ticks`` ticks of ``n`` steps in one call, with the commands of all of them already
-        queued (``sent_steps``: the step each was sent at, ascending, as :meth:`command` got them). The ramp is
+        queued by :meth:`command` (each sent at its tick's first step, with the default latency). The ramp is
         sampled with the same sequential time sums as tick by tick, so the commands are the same numbers. Also
         returns, per tick, what :meth:`plan` leaves behind for DrivePart.publish: the ramp's rate [rad/s of the
         axis] and ``last_target_rad_s`` after that tick's plan (a command counts there once it was sent by the
         tick and arrived by its end)."""
         N = n * n_ticks
+        last, q = self.last_target_rad_s, 0
         xs, vs, taken = self._sample_plan(step_index, N)
         ramp_v = vs[n::n].copy()
         targets = np.empty(n_ticks)
-        last, q = self._target_before, 0
         for b in range(n_ticks):
             end, start = (b + 1) * n, step_index + b * n
             while q < len(taken) and taken[q][0] <= end and taken[q][1] - self.latency_steps <= start:
@@ -136,7 +136,6 @@ class AxisDrive:
         xs[0], vs[0] = self.ramp.x, self.ramp.v
         done = 0
         taken = []
-        self._target_before = self.last_target_rad_s
         while done < n:
             nxt = n
             if self._pending and self._pending[0][0] < step_index + n:

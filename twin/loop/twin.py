@@ -480,7 +480,7 @@ class Twin:
             for dp, u_axis in zip(self.drive_parts, u):
                 for s in sent.tolist():
                     dp.drive.command(s, u_axis)
-                plans.append(dp.drive.plan_ticks(s0, n, nb, sent))
+                plans.append(dp.drive.plan_ticks(s0, n, nb))
             (px, pv, pan_v, pan_tgt), (tx, tv, tilt_v, tilt_tgt) = plans
             q_ref, qd, qdd = bp.rows(s0, h, nb)
             dpan.kernel_state(drv_s[0])
